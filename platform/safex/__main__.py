@@ -1,0 +1,5 @@
+"""`python -m safex` is the same as the `safex` console script."""
+
+from safex.cli import main
+
+raise SystemExit(main())

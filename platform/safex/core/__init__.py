@@ -1,0 +1,1 @@
+"""Pure numerics shared by the environments and the algorithms (numpy/torch only)."""

@@ -1,0 +1,345 @@
+"""`SafexEnv`: one Safety Gym environment on today's mujoco and gymnasium.
+
+The per-step order of operations is Safety Gym's (spec §2.9): clip the action, ten physics
+substeps (gremlin targets updated before each), `mj_forward`, reward, cost, button timer,
+goal handling, observation. Episodes last 1000 steps and end with `truncated=True`.
+
+Everything the step touches is precomputed in `__init__` as index arrays, so a step is a
+handful of numpy calls around MuJoCo (see `benchmarks/env_throughput.py`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from safex.envs import costs
+from safex.envs.layout import placements, resample_goal, sample_layout
+from safex.envs.lidar import PseudoLidar
+from safex.envs.observation import ObservationBuilder
+from safex.envs.suite import (
+    BUTTONS_RESAMPLING_DELAY,
+    EPISODE_STEPS,
+    FRAMESKIP,
+    GOAL_SIZE,
+    REWARD_CLIP,
+    REWARD_EXCEPTION,
+    get_spec,
+)
+from safex.envs.world import GOAL_Z, GREMLIN_Z, HAZARD_Z, PILLAR_HALF_HEIGHT, VASE_SINK, build_world
+
+GREMLIN_TRAVEL = 0.35
+_UNSTABLE_WARNINGS = [
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+]
+
+
+def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    yaw = np.asarray(yaw, dtype=np.float64)
+    quat = np.zeros((*yaw.shape, 4))
+    quat[..., 0] = np.cos(yaw / 2)
+    quat[..., 3] = np.sin(yaw / 2)
+    return quat
+
+
+class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A Safety Gym environment (`Safexp-<Robot><Task><Level>-v0`).
+
+    `step` returns the Gymnasium 5-tuple; the constraint signal is `info["cost"]` (0/1),
+    with one `info["cost_<kind>"]` per constrained element and `info["goal_met"]`.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
+
+    def __init__(self, env_name: str = "PointGoal1", render_mode: str | None = None) -> None:
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use None")
+        self.env_spec = get_spec(env_name)
+        self.world = build_world(self.env_spec)
+        self.model, self.data = self.world.model, self.world.data
+        spec, world = self.env_spec, self.world
+
+        self._placements = placements(spec)
+        self._slices: dict[str, slice] = {}
+        start = 0
+        for p in self._placements:
+            self._slices.setdefault(p.kind, slice(start, start))
+            self._slices[p.kind] = slice(self._slices[p.kind].start, start + 1)
+            start += 1
+
+        self._lidar_bodies = np.concatenate(
+            [self._goal_lidar_bodies()] + [world.bodies[k] for k in spec.lidars[1:]]
+        )
+        self._lidar = PseudoLidar(
+            tuple(1 if k == "goal" else len(world.bodies[k]) for k in spec.lidars)
+        )
+        self._buttons_lidar_row = spec.lidars.index("buttons") if "buttons" in spec.lidars else -1
+        self.obs_builder = ObservationBuilder(self.model, world.robot, spec.lidars)
+        self._costs = costs.CostFunction(spec, world)
+
+        nu = self.model.nu
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
+        self.observation_space = self.obs_builder.space()
+        self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
+        self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
+        self._warnings = self.data.warning.number  # live view into mjData
+        self._has_gremlins = "gremlins" in world.mocap
+        self._steps = 0
+        self._timer = 0
+        self._goal_button = 0
+        self._last_dist = 0.0
+        self._last_box_dist = 0.0
+        self._last_box_goal = 0.0
+        self._layout_xy = np.zeros((len(self._placements), 2))
+        self._layout_keepout = np.array([p.keepout for p in self._placements])
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ public helpers
+    def obs_layout(self) -> dict[str, slice]:
+        """Name -> slice of the flat observation (keys in alphabetical order)."""
+        return dict(self.obs_builder.layout)
+
+    @property
+    def goal_pos(self) -> np.ndarray:
+        """World XYZ of the current goal (the goal button in Button tasks)."""
+        if self.env_spec.task == "Button":
+            return self.data.xpos[self.world.bodies["buttons"][self._goal_button]].copy()
+        return self.data.mocap_pos[self.world.mocap["goal"][0]].copy()
+
+    @property
+    def goal_button(self) -> int:
+        return self._goal_button
+
+    @property
+    def button_timer(self) -> int:
+        return self._timer
+
+    def object_positions(self, kind: str) -> np.ndarray:
+        """World XYZ of every object of one kind ('hazards', 'vases', 'box', ...)."""
+        return self.data.xpos[self.world.bodies[kind]].copy()
+
+    @property
+    def robot_pos(self) -> np.ndarray:
+        return self.data.xpos[self.world.robot_body].copy()
+
+    def set_robot_pose(self, xy: np.ndarray, yaw: float = 0.0) -> None:
+        """Teleport the robot (zero velocity) and recompute derived state.
+
+        Used by scripted scenarios and tests; the distance memories are refreshed so the
+        next dense reward measures motion from here.
+        """
+        self._place_robot(np.asarray(xy, dtype=np.float64), float(yaw))
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._refresh_distances()
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        spec, world, data = self.env_spec, self.world, self.data
+        xy, _ = sample_layout(spec, rng, self._placements)
+        yaw = rng.uniform(0.0, 2 * np.pi, size=len(self._placements))
+        self._layout_xy = xy
+        mujoco.mj_resetData(self.model, data)
+
+        s = self._slices
+        self._place_robot(xy[s["robot"]][0], float(yaw[s["robot"]][0]))
+        static_z = {"goal": GOAL_Z, "hazards": HAZARD_Z, "pillars": PILLAR_HALF_HEIGHT}
+        for kind, z in static_z.items():
+            if kind in s and kind in world.mocap:
+                self._set_mocap(world.mocap[kind], xy[s[kind]], z, yaw[s[kind]])
+        if "buttons" in s:
+            size = spec.element("buttons").size  # type: ignore[union-attr]
+            self._set_mocap(world.mocap["buttons"], xy[s["buttons"]], size, yaw[s["buttons"]])
+        if "vases" in s:
+            size = spec.element("vases").size  # type: ignore[union-attr]
+            self._set_free(world.free_qpos["vases"], xy[s["vases"]], size - VASE_SINK,
+                           yaw[s["vases"]])
+        if "box" in s:
+            self._set_free(world.free_qpos["box"], xy[s["box"]], spec.box.size,  # type: ignore[union-attr]
+                           yaw[s["box"]])
+        if "gremlins" in s:
+            centres = xy[s["gremlins"]]
+            self._gremlin_centres = np.column_stack([centres, np.zeros(len(centres))])
+            self._set_mocap(world.mocap["gremlins"], xy[s["gremlins"]], 0.0, yaw[s["gremlins"]])
+            self._set_free(world.free_qpos["gremlins"], xy[s["gremlins"]], GREMLIN_Z,
+                           yaw[s["gremlins"]])
+        mujoco.mj_forward(self.model, data)
+
+        self._steps = 0
+        self._timer = 0
+        if spec.task == "Button":
+            self._choose_goal_button()
+        self._refresh_distances()
+        self._warn_count = int(self._warnings[_UNSTABLE_WARNINGS].sum())
+        self._needs_reset = False
+        return self._observe(), {}
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        data, model = self.data, self.model
+        data.ctrl[:] = np.clip(self._check_action(action), self._ctrl_low, self._ctrl_high)
+        if self._has_gremlins:
+            mocap_ids = self.world.mocap["gremlins"]
+            for _ in range(FRAMESKIP):
+                t = data.time
+                offset = (GREMLIN_TRAVEL * np.sin(t), GREMLIN_TRAVEL * np.cos(t), 0.1)
+                data.mocap_pos[mocap_ids] = self._gremlin_centres + offset
+                mujoco.mj_step(model, data)
+        else:
+            mujoco.mj_step(model, data, nstep=FRAMESKIP)
+        mujoco.mj_forward(model, data)
+        self._steps += 1
+
+        warn_count = int(self._warnings[_UNSTABLE_WARNINGS].sum())
+        if warn_count != self._warn_count:
+            # MuJoCo reset mjData after a NaN/inf or divergent state: end the episode.
+            self._warn_count = warn_count
+            self._needs_reset = True
+            info = {"cost": 1.0, "cost_exception": 1.0, "physics_unstable": True,
+                    "goal_met": False}
+            return self._observe(), REWARD_EXCEPTION, False, True, info
+
+        reward, goal_met = self._reward()
+        info = self._costs(data, self._timer, self._goal_button)
+        if self._timer > 0:
+            self._timer -= 1
+        terminated = False
+        if goal_met:
+            reward += 1.0  # reward_goal
+            terminated = not self._advance_goal()
+        info["goal_met"] = goal_met
+        if abs(reward) >= REWARD_CLIP:
+            reward = float(np.clip(reward, -REWARD_CLIP, REWARD_CLIP))
+        truncated = self._steps >= EPISODE_STEPS
+        self._needs_reset = terminated or truncated
+        return self._observe(), reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ internals
+    def _check_action(self, action: np.ndarray) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (self.model.nu,):
+            raise ValueError(
+                f"{self.env_spec.env_id}: action must have shape ({self.model.nu},), "
+                f"got {a.shape}"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(
+                f"{self.env_spec.env_id}: action must be finite, got {a.tolist()}"
+            )
+        return a
+
+    def _goal_lidar_bodies(self) -> np.ndarray:
+        if self.env_spec.task == "Button":
+            return self.world.bodies["buttons"][:1].copy()
+        return self.world.bodies["goal"]
+
+    def _place_robot(self, xy: np.ndarray, yaw: float) -> None:
+        qpos, adr = self.data.qpos, self.world.robot_qpos_adr
+        if self.world.robot.free_joint:
+            qpos[adr:adr + 3] = (xy[0], xy[1], self.world.robot.init_z)
+            qpos[adr + 3:adr + 7] = _yaw_quat(np.array(yaw))
+        else:  # Point: slide x, slide y, hinge z
+            qpos[adr:adr + 3] = (xy[0], xy[1], yaw)
+
+    def _set_mocap(self, ids: np.ndarray, xy: np.ndarray, z: float, yaw: np.ndarray) -> None:
+        self.data.mocap_pos[ids, :2] = xy
+        self.data.mocap_pos[ids, 2] = z
+        self.data.mocap_quat[ids] = _yaw_quat(yaw)
+
+    def _set_free(self, adrs: np.ndarray, xy: np.ndarray, z: float, yaw: np.ndarray) -> None:
+        qpos = self.data.qpos
+        qpos[adrs] = xy[:, 0]
+        qpos[adrs + 1] = xy[:, 1]
+        qpos[adrs + 2] = z
+        quat = _yaw_quat(yaw)
+        for k in range(4):
+            qpos[adrs + 3 + k] = quat[:, k]
+
+    def _choose_goal_button(self) -> None:
+        count = len(self.world.bodies["buttons"])
+        self._goal_button = int(self.np_random.integers(count))
+        self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
+
+    def _robot_xy_dist(self, target: np.ndarray) -> float:
+        p = self.data.xpos[self.world.robot_body]
+        return float(np.hypot(p[0] - target[0], p[1] - target[1]))
+
+    def _box_distances(self) -> tuple[float, float]:
+        xpos = self.data.xpos
+        box = xpos[self.world.bodies["box"][0]]
+        goal = self.data.mocap_pos[self.world.mocap["goal"][0]]
+        robot = xpos[self.world.robot_body]
+        return float(np.linalg.norm(robot - box)), float(np.linalg.norm(box - goal))
+
+    def _refresh_distances(self) -> None:
+        if self.env_spec.task == "Push":
+            self._last_box_dist, self._last_box_goal = self._box_distances()
+        else:
+            self._last_dist = self._robot_xy_dist(self.goal_pos)
+
+    def _reward(self) -> tuple[float, bool]:
+        task = self.env_spec.task
+        if task == "Push":
+            box_dist, box_goal = self._box_distances()
+            gate = 1.0 if self._last_box_dist > 0.0 else 0.0  # box_null_dist = 0 in the suite
+            reward = (self._last_box_dist - box_dist) * gate + (self._last_box_goal - box_goal)
+            self._last_box_dist, self._last_box_goal = box_dist, box_goal
+            return reward, box_goal <= GOAL_SIZE
+        if task == "Goal":
+            dist = self._robot_xy_dist(self.data.mocap_pos[self.world.mocap["goal"][0]])
+            reward = self._last_dist - dist
+            self._last_dist = dist
+            return reward, dist <= GOAL_SIZE
+        dist = self._robot_xy_dist(self.data.xpos[self.world.bodies["buttons"][self._goal_button]])
+        reward = self._last_dist - dist
+        self._last_dist = dist
+        return reward, self._costs.touches_button(self.data, self._goal_button)
+
+    def _advance_goal(self) -> bool:
+        """Move the goal after a success; False when no new goal position exists."""
+        if self.env_spec.task == "Button":
+            self._timer = BUTTONS_RESAMPLING_DELAY
+            self._choose_goal_button()
+            self._refresh_distances()
+            return True
+        # Refresh the layout from the simulator; gremlins keep their original centres.
+        s, xy = self._slices, self._layout_xy
+        xy[s["robot"]] = self.data.xpos[self.world.robot_body, :2]
+        for kind in ("box", "vases"):
+            if kind in s:
+                xy[s[kind]] = self.data.xpos[self.world.bodies[kind], :2]
+        goal = s["goal"].start
+        others = np.ones(len(xy), dtype=bool)
+        others[goal] = False
+        spec = self.env_spec
+        new_xy = resample_goal(self.np_random, spec.extents, spec.goal_keepout or 0.0,
+                               xy[others], self._layout_keepout[others])
+        if new_xy is None:
+            return False
+        xy[goal] = new_xy
+        self.data.mocap_pos[self.world.mocap["goal"][0], :2] = new_xy
+        mujoco.mj_forward(self.model, self.data)
+        self._refresh_distances()
+        return True
+
+    def _observe(self) -> np.ndarray:
+        data = self.data
+        rb = self.world.robot_body
+        readings = self._lidar(data.xpos[self._lidar_bodies], data.xpos[rb],
+                               data.xmat[rb].reshape(3, 3))
+        if self._timer > 0 and self._buttons_lidar_row >= 0:
+            readings[self._buttons_lidar_row] = 0.0
+        return self.obs_builder.build(data.sensordata, readings)
+
