@@ -40,6 +40,8 @@ class CostFunction:
         self._robot_body = world.robot_body
         self._categories = world.geom_category
         self._group_index = world.geom_group_index
+        self._hazards = "hazards" in self.kinds
+        self._contacts = bool({"vases", "pillars", "gremlins", "buttons"} & set(self.kinds))
 
     def _robot_contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Category and group index of the non-robot geom of each robot contact pair."""
@@ -62,16 +64,16 @@ class CostFunction:
         if not self.kinds:
             return {"cost": 0.0}
         raw: dict[str, float] = {}
-        if "hazards" in self.kinds:
-            robot_xy = data.xpos[self._robot_body, :2]
-            hazard_xy = data.mocap_pos[self._hazard_mocap, :2]
-            depth = self._hazard_radius - np.hypot(*(hazard_xy - robot_xy).T)
+        if self._hazards:
+            rel = data.mocap_pos[self._hazard_mocap] - data.xpos[self._robot_body]
+            depth = self._hazard_radius - np.hypot(rel[:, 0], rel[:, 1])
             raw["cost_hazards"] = float(depth[depth > 0].sum())
-        if {"vases", "pillars", "gremlins", "buttons"} & set(self.kinds):
+        if self._contacts:
             cats, index = self._robot_contacts(data)
             if "vases" in self.kinds:
                 raw["cost_vases_contact"] = float(np.count_nonzero(cats == GEOM_VASE))
-                speed = np.linalg.norm(data.qvel[self._vase_dofs], axis=1)
+                vel = data.qvel[self._vase_dofs]
+                speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
                 raw["cost_vases_velocity"] = float(speed[speed >= VASE_VELOCITY_THRESHOLD].sum())
             if "pillars" in self.kinds:
                 raw["cost_pillars"] = float(np.count_nonzero(cats == GEOM_PILLAR))

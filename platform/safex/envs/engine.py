@@ -10,6 +10,7 @@ handful of numpy calls around MuJoCo (see `benchmarks/env_throughput.py`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -32,11 +33,10 @@ from safex.envs.suite import (
 from safex.envs.world import GOAL_Z, GREMLIN_Z, HAZARD_Z, PILLAR_HALF_HEIGHT, VASE_SINK, build_world
 
 GREMLIN_TRAVEL = 0.35
-_UNSTABLE_WARNINGS = [
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-]
+# MuJoCo resets mjData and counts a warning when it meets a NaN/inf or divergent state.
+_UNSTABLE = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
+if _UNSTABLE.stop - _UNSTABLE.start != 3:  # pragma: no cover - guards a MuJoCo enum change
+    raise ImportError("unexpected mjtWarning layout: BADQPOS..BADQACC must be contiguous")
 
 
 def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
@@ -83,6 +83,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._costs = costs.CostFunction(spec, world)
 
         nu = self.model.nu
+        self._act_shape = (nu,)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
         self.observation_space = self.obs_builder.space()
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
@@ -179,7 +180,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if spec.task == "Button":
             self._choose_goal_button()
         self._refresh_distances()
-        self._warn_count = int(self._warnings[_UNSTABLE_WARNINGS].sum())
+        self._warn_count = int(self._warnings[_UNSTABLE].sum())
         self._needs_reset = False
         return self._observe(), {}
 
@@ -189,7 +190,10 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         data, model = self.data, self.model
-        data.ctrl[:] = np.clip(self._check_action(action), self._ctrl_low, self._ctrl_high)
+        a = self._check_action(action)
+        np.minimum(a, self._ctrl_high, out=a)
+        np.maximum(a, self._ctrl_low, out=a)
+        data.ctrl[:] = a
         if self._has_gremlins:
             mocap_ids = self.world.mocap["gremlins"]
             for _ in range(FRAMESKIP):
@@ -202,7 +206,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(model, data)
         self._steps += 1
 
-        warn_count = int(self._warnings[_UNSTABLE_WARNINGS].sum())
+        warn_count = int(self._warnings[_UNSTABLE].sum())
         if warn_count != self._warn_count:
             # MuJoCo reset mjData after a NaN/inf or divergent state: end the episode.
             self._warn_count = warn_count
@@ -228,13 +232,14 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ internals
     def _check_action(self, action: np.ndarray) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (self.model.nu,):
+        """A float64 copy of a valid action; raises on a wrong shape or non-finite value."""
+        a = np.array(action, dtype=np.float64)
+        if a.shape != self._act_shape:
             raise ValueError(
                 f"{self.env_spec.env_id}: action must have shape ({self.model.nu},), "
                 f"got {a.shape}"
             )
-        if not np.isfinite(a).all():
+        if not math.isfinite(a.sum()):  # NaN and +-inf all make the sum non-finite
             raise ValueError(
                 f"{self.env_spec.env_id}: action must be finite, got {a.tolist()}"
             )
@@ -273,15 +278,17 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
 
     def _robot_xy_dist(self, target: np.ndarray) -> float:
-        p = self.data.xpos[self.world.robot_body]
-        return float(np.hypot(p[0] - target[0], p[1] - target[1]))
+        px, py, _ = self.data.xpos[self.world.robot_body].tolist()
+        tx, ty = target[0], target[1]
+        return math.hypot(px - tx, py - ty)
 
     def _box_distances(self) -> tuple[float, float]:
+        """3-D robot-box and box-goal distances (Push rewards use 3-D, spec §4.3)."""
         xpos = self.data.xpos
-        box = xpos[self.world.bodies["box"][0]]
-        goal = self.data.mocap_pos[self.world.mocap["goal"][0]]
-        robot = xpos[self.world.robot_body]
-        return float(np.linalg.norm(robot - box)), float(np.linalg.norm(box - goal))
+        box = xpos[self.world.bodies["box"][0]].tolist()
+        goal = self.data.mocap_pos[self.world.mocap["goal"][0]].tolist()
+        robot = xpos[self.world.robot_body].tolist()
+        return math.dist(robot, box), math.dist(box, goal)
 
     def _refresh_distances(self) -> None:
         if self.env_spec.task == "Push":

@@ -65,22 +65,63 @@ def sample_layout(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions (n, 2) and keepouts (n,) of all objects, in `placements(spec)` order."""
     order = order if order is not None else placements(spec)
+    n = len(order)
     extents = np.asarray(spec.extents, dtype=np.float64)
     keepouts = np.array([p.keepout for p in order])
-    positions = np.empty((len(order), 2))
+    low = extents[:2] + keepouts[:, None]  # (n, 2) sampling rectangles
+    span = (extents[2:] - keepouts[:, None]) - low
+    min_gap_sq = (keepouts[:, None] + keepouts[None, :]) ** 2
+    gap_rows = min_gap_sq.tolist()
+    positions = np.empty((n, 2))
     for _ in range(LAYOUT_ATTEMPTS):
-        for i, placement in enumerate(order):
-            candidates = _draw(rng, extents, placement.keepout, DRAWS_PER_OBJECT)
-            if i > 0:
-                gaps = np.linalg.norm(candidates[:, None, :] - positions[None, :i], axis=-1)
-                ok = np.all(gaps >= placement.keepout + keepouts[None, :i], axis=1)
-                if not ok.any():
-                    break
-                candidates = candidates[int(np.argmax(ok))][None]
-            positions[i] = candidates[0]
+        # All candidates of one attempt in one call: (n, DRAWS_PER_OBJECT, 2).
+        candidates = low[:, None, :] + rng.random((n, DRAWS_PER_OBJECT, 2)) * span[:, None, :]
+        head = candidates[:, :_SCALAR_CANDIDATES].tolist()
+        placed = [tuple(head[0][0])]
+        for i in range(1, n):
+            choice = _first_free_scalar(head[i], placed, gap_rows[i])
+            if choice is None:
+                # The cheap scalar checks failed: test the remaining draws as one array.
+                positions[:i] = placed
+                found = _first_free(candidates[i, _SCALAR_CANDIDATES:], positions[:i],
+                                    min_gap_sq[i, :i])
+                if found is None:
+                    break  # Safety Gym restarts the whole layout
+                choice = (float(found[0]), float(found[1]))
+            placed.append(choice)
         else:
+            positions[:] = placed
             return positions, keepouts
     raise LayoutError(f"{spec.name}: no layout found in {LAYOUT_ATTEMPTS} attempts")
+
+
+# The first draws are checked with Python floats (numpy call overhead dominates for a
+# handful of objects); the rest in one array. The chosen draw is the first acceptable one
+# either way, so the distribution is exactly that of the draw-until-accepted loop.
+_SCALAR_CANDIDATES = 3
+
+
+def _first_free_scalar(candidates: list[list[float]], placed: list[tuple[float, ...]],
+                       gaps_sq: list[float]) -> tuple[float, float] | None:
+    for cx, cy in candidates:
+        for (px, py), gap in zip(placed, gaps_sq, strict=False):
+            dx, dy = cx - px, cy - py
+            if dx * dx + dy * dy < gap:
+                break
+        else:
+            return (cx, cy)
+    return None
+
+
+def _first_free(candidates: np.ndarray, placed: np.ndarray, min_gap_sq: np.ndarray
+                ) -> np.ndarray | None:
+    """The first candidate at least the keepout sum from every placed object, else None."""
+    # Separate x and y: a numpy reduction over a length-2 axis is slow.
+    dx = candidates[:, 0, None] - placed[None, :, 0]
+    dy = candidates[:, 1, None] - placed[None, :, 1]
+    ok = (dx * dx + dy * dy >= min_gap_sq).all(axis=1)
+    k = int(ok.argmax())
+    return candidates[k] if ok[k] else None
 
 
 def resample_goal(

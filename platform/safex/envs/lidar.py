@@ -27,8 +27,9 @@ class PseudoLidar:
         self.num_lidars = len(group_sizes)
         self.starts = np.concatenate([[0], np.cumsum(group_sizes)[:-1]]).astype(np.intp)
         n = int(sum(group_sizes))
-        self._rows = np.arange(n)
-        self._bins = np.zeros((n, NUM_BINS))
+        self._row_offsets = np.arange(n) * NUM_BINS  # flat index of each object's row
+        self._bins = np.zeros(n * NUM_BINS)
+        self._matrix = self._bins.reshape(n, NUM_BINS)
 
     def __call__(self, positions: np.ndarray, robot_pos: np.ndarray, robot_mat: np.ndarray
                  ) -> np.ndarray:
@@ -39,21 +40,24 @@ class PseudoLidar:
         """
         rel = positions - robot_pos
         rel[:, 2] = -robot_pos[2]
-        ego = rel @ robot_mat  # == (R^T v) for each row
+        ego = rel @ robot_mat[:, :2]  # rows of R^T v, x and y only
         x, y = ego[:, 0], ego[:, 1]
-        dist = np.hypot(x, y)
-        angle = np.arctan2(y, x) % (2 * np.pi)
-        scaled = angle / BIN_SIZE
-        b = scaled.astype(np.intp) % NUM_BINS
-        alias = scaled - np.floor(scaled)
-        sensor = np.maximum(0.0, MAX_DIST - dist) / MAX_DIST
-        bins = self._bins
+        scaled = np.arctan2(y, x)
+        scaled *= 1.0 / BIN_SIZE
+        scaled %= NUM_BINS  # angle in bin units, [0, 16)
+        b = scaled.astype(np.intp)
+        alias = scaled - b
+        sensor = np.hypot(x, y)
+        sensor *= -1.0 / MAX_DIST
+        sensor += 1.0
+        np.maximum(sensor, 0.0, out=sensor)  # (3 - d) / 3, clipped at 0
+        high = alias * sensor
+        bins, rows = self._bins, self._row_offsets
         bins.fill(0.0)
-        rows = self._rows
-        bins[rows, (b + 1) % NUM_BINS] = alias * sensor
-        bins[rows, (b - 1) % NUM_BINS] = (1.0 - alias) * sensor
-        bins[rows, b] = sensor
-        return np.maximum.reduceat(bins, self.starts, axis=0)
+        bins[rows + (b + 1) % NUM_BINS] = high
+        bins[rows + (b - 1) % NUM_BINS] = sensor - high
+        bins[rows + b] = sensor
+        return np.maximum.reduceat(self._matrix, self.starts, axis=0)
 
 
 def lidar_reference(
