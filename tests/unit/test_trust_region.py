@@ -29,6 +29,19 @@ def test_cg_matches_numpy_solve(n, seed):
     np.testing.assert_allclose(x.numpy(), np.linalg.solve(a, b), rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.parametrize("n", [6, 12])
+def test_cg_converges_in_about_n_iterations_on_ill_conditioned_spd(n):
+    """Conjugacy matters: ~n iterations solve a condition-1e3 system; steepest descent cannot."""
+    rng = np.random.default_rng(n)
+    basis, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    a = basis @ np.diag(np.logspace(0, 3, n)) @ basis.T
+    b = rng.normal(size=n)
+    A = torch.tensor(a)
+    # n + 3: finite precision delays the exact-in-n-steps termination a little
+    x = conjugate_gradient(lambda v: A @ v, torch.tensor(b), iters=n + 3, residual_tol=1e-30)
+    np.testing.assert_allclose(x.numpy(), np.linalg.solve(a, b), rtol=1e-6, atol=1e-6)
+
+
 def test_cg_few_iterations_is_approximate_and_zero_rhs_is_zero():
     rng = np.random.default_rng(3)
     m = rng.normal(size=(30, 30))
@@ -72,8 +85,8 @@ def test_fvp_matches_full_kl_hessian(perturb):
     torch.manual_seed(0)
     pi = TinyGaussian().double()
     obs = torch.randn(7, 3, dtype=torch.float64)
-    with torch.no_grad():
-        mu_old, ls_old = pi(obs)
+    with torch.no_grad():  # clone: log_std.expand is a view that set_flat_params would mutate
+        mu_old, ls_old = (t.clone() for t in pi(obs))
     if perturb:  # Hessian away from θ_old (not just the Fisher) must match too
         set_flat_params(pi, flat_params(pi) + perturb * torch.randn(flat_params(pi).numel()))
     theta = flat_params(pi)
@@ -90,7 +103,9 @@ def test_fvp_matches_full_kl_hessian(perturb):
         v = torch.randn(theta.numel(), dtype=torch.float64)
         expected = hess @ v + damping * v
         torch.testing.assert_close(fvp(v), expected, rtol=1e-10, atol=1e-10)
-    # the closure can be fed to CG: solves (H + damping·I) x = g
+    if perturb:
+        return  # away from θ_old the KL Hessian may be indefinite; CG needs SPD
+    # at θ_old H is the (PSD) Fisher: the closure feeds CG, which solves (H + damping·I) x = g
     g = torch.randn(theta.numel(), dtype=torch.float64)
     x = conjugate_gradient(fvp, g, iters=200, residual_tol=1e-24)
     full = hess + damping * torch.eye(theta.numel(), dtype=torch.float64)

@@ -117,6 +117,24 @@ def cpo_direction(
         nu = math.sqrt(2.0 * delta / s)  # eq. 6.14
         return result(H_inv_b * (-nu), "infeasible_recovery", nu, 0.0)
 
+    lam, nu, active = _solve_dual(q, r, s, c, delta, B)
+    if active:
+        # x = (H⁻¹g − νH⁻¹b)/λ rewritten with ν = (λc + r)/s: the part of H⁻¹g orthogonal
+        # to b (H-norm² = A) scaled by 1/λ, plus the closest point of the constraint plane.
+        # Stable for small λ; at λ = 0 (only when A = 0) the first part vanishes.
+        x = H_inv_b * (-c / s)
+        if lam > 0.0:
+            x = x + (H_inv_g - H_inv_b * (r / s)) * (1.0 / lam)
+        return result(x, "active", nu, lam)
+    if lam == 0.0 or q <= eps:  # no reward gradient: nothing to gain
+        return result(H_inv_g * 0.0, "inactive", 0.0, lam)
+    return result(H_inv_g * (1.0 / lam), "inactive", 0.0, lam)
+
+
+def _solve_dual(
+    q: float, r: float, s: float, c: float, delta: float, B: float
+) -> tuple[float, float, bool]:
+    """Theorem 2's piecewise dual for B > 0: returns (λ*, ν*, whether piece a won)."""
     A = max(q - r * r / s, 0.0)  # clamp: inexact CG can break Cauchy–Schwarz slightly
     inf = math.inf
     # Λ_a = {λ ≥ 0: λc + r > 0}, Λ_b = {λ ≥ 0: λc + r ≤ 0}, as closed intervals or None.
@@ -147,19 +165,7 @@ def cpo_direction(
     lam_b = _proj(math.sqrt(max(q, 0.0) / (2.0 * delta)), *seg_b) if seg_b is not None else None
     val_a = f_a(lam_a) if lam_a is not None else -inf
     val_b = f_b(lam_b) if lam_b is not None else -inf
-
-    if lam_a is not None and val_a >= val_b:
-        lam = lam_a
-        nu = max(0.0, (lam * c + r) / s)
-        # x = (H⁻¹g − νH⁻¹b)/λ rewritten with ν = (λc + r)/s: the part of H⁻¹g orthogonal
-        # to b (H-norm² = A) scaled by 1/λ, plus the closest point of the constraint plane.
-        # Stable for small λ; at λ = 0 (only when A = 0) the first part vanishes.
-        x = H_inv_b * (-c / s)
-        if lam > 0.0:
-            x = x + (H_inv_g - H_inv_b * (r / s)) * (1.0 / lam)
-        return result(x, "active", nu, lam)
-
-    assert lam_b is not None  # one of Λ_a, Λ_b is always non-empty
-    if lam_b == 0.0:
-        return result(H_inv_g * 0.0, "inactive", 0.0, 0.0)
-    return result(H_inv_g * (1.0 / lam_b), "inactive", 0.0, lam_b)
+    if lam_a is not None and val_a >= val_b:  # ties → a, as in the proof
+        return lam_a, max(0.0, (lam_a * c + r) / s), True
+    assert lam_b is not None  # Λ_a ∪ Λ_b = [0, ∞), so one piece is non-empty
+    return lam_b, 0.0, False

@@ -94,13 +94,14 @@ def flat_grad(
     """∂output/∂params as one flat vector; parameters the output does not use get zeros.
 
     Zeros (rather than an error) because e.g. the cost surrogate may not touch a
-    reward-only head, yet CPO needs g and b in the same coordinates.
+    reward-only head, yet CPO needs g and b in the same coordinates. ``create_graph``
+    implies ``retain_graph`` (as in torch): a differentiable gradient needs the forward graph.
     """
     params = list(params)
     grads = torch.autograd.grad(
         output,
         params,
-        retain_graph=retain_graph,
+        retain_graph=retain_graph or create_graph,
         create_graph=create_graph,
         allow_unused=True,
     )
