@@ -41,6 +41,56 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_overrides(pairs: Sequence[str]) -> dict[str, object]:
+    """`--set key=value` pairs; values are parsed as YAML scalars (numbers, bools, lists)."""
+    import yaml
+
+    overrides: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set expects key=value, got {pair!r}")
+        overrides[key.strip()] = yaml.safe_load(value)
+    return overrides
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from safex.orchestration.local import train_local
+    from safex.orchestration.trial import TrialSpec
+
+    spec = TrialSpec(algo=args.algo, env=args.env, seed=args.seed, total_steps=args.steps,
+                     steps_per_epoch=args.steps_per_epoch, num_workers=1,
+                     envs_per_worker=args.num_envs, config=_parse_overrides(args.set))
+    out = pathlib.Path(args.out or f"runs/{spec.algo}-{spec.env}-s{spec.seed}")
+    train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every)
+    return 0
+
+
+def _cmd_algos(args: argparse.Namespace) -> int:
+    from safex.algorithms import registry
+
+    rows = [(key, registry.get_entry(key).summary) for key in registry.available()]
+    _print_table(("algorithm", "summary"), rows)
+    return 0
+
+
+def _cmd_explain(args: argparse.Namespace) -> int:
+    from safex.algorithms import registry
+
+    entry = registry.get_entry(args.algo)
+    cls = registry.config_class(args.algo)
+    print(f"{args.algo}: {entry.summary}\n")
+    for name, info in cls.model_fields.items():
+        annotation = getattr(info.annotation, "__name__", None) or str(info.annotation)
+        annotation = annotation.replace("typing.", "")
+        print(f"  {name}: {annotation} = {info.default!r}")
+        for line in (info.description or "(no description)").splitlines():
+            print(f"      {line}")
+    return 0
+
+
 def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
               for i, h in enumerate(header)]
@@ -67,6 +117,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=2000, help="env steps per environment")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(handler=_cmd_demo)
+
+    p = sub.add_parser("train", help="train one algorithm on one env in this process")
+    p.add_argument("--algo", required=True, help="registry key, see `safex algos`")
+    p.add_argument("--env", required=True, help="e.g. PointGoal1 or Safexp-PointGoal1-v0")
+    p.add_argument("--steps", type=int, default=1_000_000, help="total env steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps-per-epoch", type=int, default=30_000)
+    p.add_argument("--num-envs", type=int, default=10, help="envs stepped together")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="algorithm config override (repeatable), see `safex explain ALGO`")
+    p.add_argument("--out", help="run directory (default runs/ALGO-ENV-sSEED)")
+    p.add_argument("--checkpoint-every", type=int, default=5, help="epochs between checkpoints")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the run directory's checkpoint")
+    p.set_defaults(handler=_cmd_train)
+
+    p = sub.add_parser("algos", help="list the registered algorithms")
+    p.set_defaults(handler=_cmd_algos)
+
+    p = sub.add_parser("explain", help="every config field of an algorithm")
+    p.add_argument("algo")
+    p.set_defaults(handler=_cmd_explain)
     return parser
 
 

@@ -139,6 +139,39 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(self.model, self.data)
         self._refresh_distances()
 
+    def get_state(self) -> dict[str, Any]:
+        """Full simulator and episode state (plain values), for bit-identical resumption."""
+        sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        physics = np.empty(mujoco.mj_stateSize(self.model, sig))
+        mujoco.mj_getState(self.model, self.data, physics, sig)
+        return {
+            "physics": physics,
+            "rng": self.np_random.bit_generator.state,
+            "steps": self._steps,
+            "timer": self._timer,
+            "goal_button": self._goal_button,
+            "last": (self._last_dist, self._last_box_dist, self._last_box_goal),
+            "layout_xy": self._layout_xy.copy(),
+            "gremlin_centres": getattr(self, "_gremlin_centres", np.zeros((0, 3))).copy(),
+            "needs_reset": self._needs_reset,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore `get_state()`; the next step continues exactly where that one left off."""
+        sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_setState(self.model, self.data, np.asarray(state["physics"]), sig)
+        mujoco.mj_forward(self.model, self.data)
+        self.np_random.bit_generator.state = state["rng"]
+        self._steps, self._timer = int(state["steps"]), int(state["timer"])
+        self._goal_button = int(state["goal_button"])
+        if self.env_spec.task == "Button":
+            self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
+        self._last_dist, self._last_box_dist, self._last_box_goal = state["last"]
+        self._layout_xy = np.array(state["layout_xy"])
+        self._gremlin_centres = np.array(state["gremlin_centres"])
+        self._needs_reset = bool(state["needs_reset"])
+        self._warn_count = int(self._warnings[_UNSTABLE].sum())
+
     # ------------------------------------------------------------------ gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

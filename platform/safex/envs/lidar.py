@@ -47,6 +47,7 @@ class PseudoLidar:
         scaled %= NUM_BINS  # angle in bin units, [0, 16)
         b = scaled.astype(np.intp)
         alias = scaled - b
+        b %= NUM_BINS  # angles just below 0 round to exactly 16.0: bin 0, alias 0
         sensor = np.hypot(x, y)
         sensor *= -1.0 / MAX_DIST
         sensor += 1.0
@@ -70,8 +71,9 @@ def lidar_reference(
         ego = robot_mat.T @ v
         dist = float(np.hypot(ego[0], ego[1]))
         angle = float(np.arctan2(ego[1], ego[0])) % (2 * np.pi)
-        b = int(angle / BIN_SIZE) % NUM_BINS
+        b = int(angle / BIN_SIZE)
         alias = (angle - b * BIN_SIZE) / BIN_SIZE
+        b %= NUM_BINS  # angle may round to 2*pi: bin 0 with alias 0, not alias 1
         s = max(0.0, MAX_DIST - dist) / MAX_DIST
         obs[b] = max(obs[b], s)
         obs[(b + 1) % NUM_BINS] = max(obs[(b + 1) % NUM_BINS], alias * s)

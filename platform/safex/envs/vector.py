@@ -116,6 +116,23 @@ class SafexVectorEnv(VectorEnv):
             self._ep_len[done] = 0
         return obs, rewards, terminated, truncated, info_out
 
+    def get_state(self) -> dict[str, Any]:
+        """State of every copy plus the running episode totals."""
+        return {"envs": [env.get_state() for env in self.envs], "seed": self._seed,
+                "ep_ret": self._ep_ret.copy(), "ep_cost": self._ep_cost.copy(),
+                "ep_len": self._ep_len.copy()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        if len(state["envs"]) != self.num_envs:
+            raise ValueError(f"state holds {len(state['envs'])} envs, this vector env "
+                             f"has {self.num_envs}")
+        for env, env_state in zip(self.envs, state["envs"], strict=True):
+            env.set_state(env_state)
+        self._seed = state["seed"]
+        self._ep_ret[:] = state["ep_ret"]
+        self._ep_cost[:] = state["ep_cost"]
+        self._ep_len[:] = state["ep_len"]
+
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()

@@ -1,0 +1,5 @@
+"""The learner: models, observation statistics and the registered algorithm."""
+
+from safex.learners.learner import Learner
+
+__all__ = ["Learner"]

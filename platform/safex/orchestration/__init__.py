@@ -1,0 +1,1 @@
+"""Running trials: the in-process loop, Ray actors and sweeps."""
