@@ -91,6 +91,77 @@ def _cmd_explain(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from safex.config.sweep import load_sweep, plan_summary
+
+    print(plan_summary(load_sweep(args.file)))
+    return 0
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from safex.config.sweep import load_sweep, plan_summary
+
+    spec = load_sweep(args.file)  # validate everything before anything starts
+    if args.dry_run:
+        print(plan_summary(spec))
+        return 0
+    resume: str | bool = args.resume_id or args.resume
+    if args.address and args.address.startswith(("http://", "https://")):
+        from safex.orchestration.jobs import submit_job
+
+        job = submit_job(args.file, args.address, args.storage, resume=resume)
+        print(f"submitted sweep {spec.name!r} as Ray job {job}")
+        print(f"  follow: safex logs {job} --address {args.address} --follow")
+        print(f"  status: safex status {job} --address {args.address}")
+        return 0
+    import ray
+
+    from safex.orchestration.sweep import run_sweep
+
+    if args.in_cluster or args.address:
+        ray.init(address=args.address or "auto", configure_logging=False, log_to_driver=False)
+    print(plan_summary(spec, max_rows=20), flush=True)
+    result = run_sweep(args.file, resume=resume, storage=args.storage, num_cpus=args.num_cpus,
+                       dashboard=args.dashboard)
+    print(f"sweep {spec.name}: {len(result.finished)} trials finished, "
+          f"{len(result.failed)} failed; submission {result.submission_id} "
+          f"({result.directory})")
+    for trial, error in result.failed.items():
+        print(f"  FAILED {trial}: {error}")
+    return 0 if not result.failed else 1
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    from safex.orchestration.jobs import job_status, job_table
+
+    if args.job:
+        for key, value in job_status(args.address, args.job).items():
+            print(f"{key}: {value}")
+    else:
+        _print_table(("job", "status", "sweep", "message"), job_table(args.address))
+    return 0
+
+
+def _cmd_logs(args: argparse.Namespace) -> int:
+    from safex.orchestration.jobs import print_logs
+
+    print_logs(args.address, args.job, follow=args.follow)
+    return 0
+
+
+def _cmd_ui(args: argparse.Namespace) -> int:
+    import os
+
+    from safex.eval.tracking import redact_uri, resolve_tracking_uri
+
+    uri = resolve_tracking_uri(args.tracking_uri)
+    print(f"MLflow UI for {redact_uri(uri)} on http://{args.host}:{args.port}", flush=True)
+    command = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri,
+               "--host", args.host, "--port", str(args.port)]
+    os.execv(sys.executable, command)
+    return 0  # pragma: no cover - execv does not return
+
+
 def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
               for i, h in enumerate(header)]
@@ -132,6 +203,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue from the run directory's checkpoint")
     p.set_defaults(handler=_cmd_train)
+
+    p = sub.add_parser("validate", help="validate a sweep file and print its plan")
+    p.add_argument("file")
+    p.set_defaults(handler=_cmd_validate)
+
+    p = sub.add_parser("submit", help="run a sweep (embedded local Ray, or --address)")
+    p.add_argument("file", help="sweep YAML, e.g. experiments/quickstart.yaml")
+    p.add_argument("--dry-run", action="store_true", help="print the expanded plan only")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the newest submission of this sweep")
+    p.add_argument("--resume-id", help="continue the submission with this id")
+    p.add_argument("--address", help="existing cluster: http://HEAD:8265 submits a Ray job; "
+                   "HOST:PORT or 'auto' connects this process as the driver")
+    p.add_argument("--storage", default="safex_runs", help="where submissions are kept")
+    p.add_argument("--num-cpus", type=int, help="CPUs of the embedded local Ray")
+    p.add_argument("--dashboard", action="store_true",
+                   help="start the Ray dashboard (127.0.0.1 only, unauthenticated)")
+    p.add_argument("--in-cluster", action="store_true", help=argparse.SUPPRESS)
+    p.set_defaults(handler=_cmd_submit)
+
+    p = sub.add_parser("status", help="Ray jobs of a cluster, or one job's status")
+    p.add_argument("job", nargs="?")
+    p.add_argument("--address", required=True, help="http://HEAD:8265")
+    p.set_defaults(handler=_cmd_status)
+
+    p = sub.add_parser("logs", help="logs of a submitted sweep job")
+    p.add_argument("job")
+    p.add_argument("--address", required=True, help="http://HEAD:8265")
+    p.add_argument("--follow", action="store_true")
+    p.set_defaults(handler=_cmd_logs)
+
+    p = sub.add_parser("ui", help="the MLflow UI on the default (or given) store")
+    p.add_argument("--tracking-uri", help="default: MLflow's default store in this directory")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
+    p.add_argument("--port", type=int, default=5000)
+    p.set_defaults(handler=_cmd_ui)
 
     p = sub.add_parser("algos", help="list the registered algorithms")
     p.set_defaults(handler=_cmd_algos)

@@ -32,6 +32,19 @@ def to_safe(obj: Any) -> Any:
     return obj
 
 
+def to_numpy(obj: Any) -> Any:
+    """Inverse of `to_safe` for plain data: tensors back to numpy arrays, recursively."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().cpu().numpy()
+    if isinstance(obj, Mapping):
+        return {k: to_numpy(v) for k, v in obj.items()}
+    if isinstance(obj, tuple):
+        return tuple(to_numpy(v) for v in obj)
+    if isinstance(obj, list):
+        return [to_numpy(v) for v in obj]
+    return obj
+
+
 def save_checkpoint(path: str | os.PathLike[str], state: Mapping[str, Any]) -> pathlib.Path:
     """Atomically write `state` to `path`."""
     target = pathlib.Path(path)

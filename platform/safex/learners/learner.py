@@ -59,8 +59,7 @@ class Learner:
             self.config.check_batch(batch_size)
         self.obs_dim, self.act_dim, self.seed = obs_dim, act_dim, seed
         torch.manual_seed(seed)
-        self.models = build_models(obs_dim, act_dim, hidden_sizes=self.config.hidden_sizes,
-                                   activation=self.config.activation)
+        self.models = build_models(obs_dim, act_dim, self.config)
         self.algorithm = registry.algorithm_class(algo)(self.config, self.models, seed=seed)
         self.obs_stats = RunningMeanStd(obs_dim)
         self.version = 0

@@ -8,15 +8,25 @@ statistics they were trained with) arrive through `set_weights` once per epoch.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
+from safex.core.checkpoint import to_numpy
 from safex.core.normalizer import RunningMeanStd
 from safex.core.types import EpisodeStats, Trajectory
 from safex.envs.vector import SafexVectorEnv
 from safex.models import build_models
+
+
+@dataclass(frozen=True)
+class ModelShape:
+    """The architecture fields `build_models` reads; weights arrive later."""
+
+    hidden_sizes: tuple[int, ...]
+    activation: str
 
 
 class RolloutWorker:
@@ -36,8 +46,8 @@ class RolloutWorker:
         self.num_envs = num_envs
         self.obs_dim = int(self.envs.single_observation_space.shape[0])
         self.act_dim = int(self.envs.single_action_space.shape[0])
-        self.models = build_models(self.obs_dim, self.act_dim, hidden_sizes=hidden_sizes,
-                                   activation=activation)
+        self.models = build_models(self.obs_dim, self.act_dim,
+                                   ModelShape(tuple(hidden_sizes), activation))
         self.models.eval()
         self.normalizer = RunningMeanStd(self.obs_dim).frozen()
         self.generator = torch.Generator().manual_seed(int(action_seed))
@@ -60,9 +70,9 @@ class RolloutWorker:
                 "obs": self._obs.copy(), "chunk_index": self._chunk_index}
 
     def set_state(self, state: Mapping[str, Any]) -> None:
-        self.envs.set_state(state["envs"])
+        self.envs.set_state(to_numpy(state["envs"]))
         self.generator.set_state(state["generator"])
-        self._obs = np.array(state["obs"])
+        self._obs = np.array(to_numpy(state["obs"]))
         self._chunk_index = int(state["chunk_index"])
 
     @torch.no_grad()

@@ -1,0 +1,50 @@
+"""Algorithms, registered lazily by stable key (importing this package imports no torch).
+
+Use :func:`make_config` / :func:`algorithm_class` with one of :func:`available`; add your
+own with :func:`register` (existing keys are never overwritten).
+"""
+
+from safex.algorithms.errors import ConfigError, DuplicateAlgorithmError, UnknownAlgorithmError
+from safex.algorithms.registry import (
+    RegistryEntry,
+    algorithm_class,
+    available,
+    config_class,
+    get_entry,
+    make_config,
+    register,
+)
+
+__all__ = [
+    "ConfigError",
+    "DuplicateAlgorithmError",
+    "RegistryEntry",
+    "UnknownAlgorithmError",
+    "algorithm_class",
+    "available",
+    "config_class",
+    "get_entry",
+    "make_config",
+    "register",
+]
+
+_P = "safex.algorithms"
+_BUILTINS = (
+    ("ppo", "PPOConfig", "ppo:PPO",
+     "PPO-Clip with KL early stopping (Spinning Up variant); ignores the cost."),
+    ("ppo_penalty", "PPOPenaltyConfig", "ppo:PPOPenalty",
+     "PPO on A_r − ν·A_c with a fixed penalty ν (fixed-penalty baseline, thesis §6.7.3)."),
+    ("trpo", "TRPOConfig", "trpo:TRPO",
+     "TRPO: conjugate-gradient natural step with a KL-checked line search; ignores the cost."),
+    ("ppo_lagrangian", "PPOLagrangianConfig", "lagrangian:PPOLagrangian",
+     "PPO with a gradient-ascent Lagrange multiplier (Algorithm 5, eq. 8.12)."),
+    ("trpo_lagrangian", "TRPOLagrangianConfig", "lagrangian:TRPOLagrangian",
+     "TRPO with a gradient-ascent Lagrange multiplier (Algorithm 5, eq. 8.12)."),
+    ("pid_lagrangian", "PIDLagrangianConfig", "pid_lagrangian:PIDLagrangian",
+     "PPO with a PID-controlled multiplier, cost scaling and optional β∇ (thesis ch. 8)."),
+    ("cpo", "CPOConfig", "cpo:CPO",
+     "Constrained Policy Optimization: analytic trust-region step under the cost constraint."),
+)
+for _key, _cfg, _alg, _summary in _BUILTINS:
+    register(_key, config=f"{_P}.config:{_cfg}", algorithm=f"{_P}.{_alg}", summary=_summary)
+del _key, _cfg, _alg, _summary

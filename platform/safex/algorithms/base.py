@@ -1,0 +1,190 @@
+"""What every algorithm shares: the Batch contract, the Algorithm protocol, advantage
+normalisation, critic fitting, and the non-finite guard.
+
+Advantage normalisation (one convention for all algorithms):
+
+* reward advantages are *standardised*, (A_r − mean)/(std + 1e-8): the reward scale is
+  arbitrary and PPO's clip / TRPO's δ then mean the same thing on every task;
+* cost advantages are only *centred*, A_c − mean: their scale is kept, so a penalty
+  λ·A_c (and CPO's b) still trades cost against reward in the units J_C and the cost
+  limit are measured in, and a batch with near-constant cost is not blown up to unit
+  variance. Centring removes the baseline-like offset that would otherwise push the
+  policy's log-probabilities uniformly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, fields
+from typing import Any, Protocol, runtime_checkable
+
+import torch
+from torch import Tensor, nn
+
+from safex.models.actor_critic import ActorCritic
+
+__all__ = [
+    "Algorithm",
+    "Batch",
+    "CriticFitter",
+    "NonFiniteLossError",
+    "check_finite",
+    "explained_variance",
+    "minibatches",
+    "normalize_advantages",
+]
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One update's data, flat over time×envs (B rows), as torch tensors.
+
+    ``obs`` (B, D) float32 is already normalised by the learner; ``actions`` (B, A);
+    ``logp_old`` (B,) log-probs under the sampling policy; ``adv_r``/``adv_c`` raw GAE
+    advantages; ``ret_r``/``ret_c`` critic targets; ``values_r``/``values_c`` critic
+    predictions before this update (for explained variance). ``mean_ep_cost`` is J_C, the
+    mean undiscounted episodic cost of the batch, fed to the multiplier / CPO; NaN means no
+    episode finished (Lagrangian variants then hold λ, CPO refuses).
+    """
+
+    obs: Tensor
+    actions: Tensor
+    logp_old: Tensor
+    adv_r: Tensor
+    adv_c: Tensor
+    ret_r: Tensor
+    ret_c: Tensor
+    values_r: Tensor
+    values_c: Tensor
+    mean_ep_cost: float
+
+    def __post_init__(self) -> None:
+        n = self.obs.shape[0]
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, Tensor) and value.shape[0] != n:
+                raise ValueError(f"Batch.{f.name} has {value.shape[0]} rows, obs has {n}")
+        if self.obs.ndim != 2 or self.actions.ndim != 2:
+            raise ValueError("Batch.obs and Batch.actions must be 2-D (B, D) / (B, A)")
+
+    @property
+    def size(self) -> int:
+        return int(self.obs.shape[0])
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss, KL or gradient became NaN/inf; ``stats`` holds what the update had so far.
+
+    Raised before the offending optimiser step, so parameters are never corrupted.
+    """
+
+    def __init__(self, message: str, stats: Mapping[str, float]) -> None:
+        super().__init__(message)
+        self.stats: dict[str, float] = dict(stats)
+
+
+def check_finite(where: str, stats: Mapping[str, float]) -> None:
+    """Raise NonFiniteLossError if any value in ``stats`` is NaN/inf."""
+    bad = sorted(k for k, v in stats.items() if not math.isfinite(float(v)))
+    if bad:
+        raise NonFiniteLossError(f"non-finite {', '.join(bad)} in {where}", stats)
+
+
+@runtime_checkable
+class Algorithm(Protocol):
+    """What the learner drives. ``update`` returns at least loss_pi, loss_v_r, loss_v_c,
+    kl, entropy, clip_frac and lagrange (the λ used; 0 when unconstrained).
+
+    ``state_dict`` covers optimiser states, multiplier state and the shuffling generator —
+    not the network weights, which the learner checkpoints with the models.
+    """
+
+    def __init__(self, config: Any, models: ActorCritic, seed: int) -> None: ...
+
+    def update(self, batch: Batch) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+def normalize_advantages(batch: Batch) -> tuple[Tensor, Tensor]:
+    """(standardised A_r, centred A_c); see the module docstring for why they differ."""
+    adv_r = batch.adv_r.float()
+    adv_c = batch.adv_c.float()
+    adv_r = (adv_r - adv_r.mean()) / (adv_r.std(unbiased=False) + 1e-8)
+    return adv_r, adv_c - adv_c.mean()
+
+
+def explained_variance(values: Tensor, targets: Tensor) -> float:
+    """1 − Var[target − value]/Var[target]; NaN when the targets are constant."""
+    var = float(targets.var(unbiased=False))
+    if var == 0.0:
+        return math.nan
+    return 1.0 - float((targets - values).var(unbiased=False)) / var
+
+
+def minibatches(n: int, size: int, generator: torch.Generator) -> Iterator[Tensor]:
+    """Index tensors of one shuffled epoch; ``size`` must divide ``n`` (check_batch)."""
+    if n % size:
+        raise ValueError(f"minibatch size {size} does not divide batch size {n}")
+    perm = torch.randperm(n, generator=generator)
+    yield from perm.split(size)
+
+
+def clip_and_step(optimizer: torch.optim.Optimizer, params: list[Tensor], max_norm: Any) -> None:
+    if max_norm is not None:
+        nn.utils.clip_grad_norm_(params, float(max_norm))
+    optimizer.step()
+
+
+class CriticFitter:
+    """Fits V and V_C by MSE regression on (ret_r, ret_c) with Adam and shuffled minibatches.
+
+    Both critics see the same permutation (one draw from the algorithm's generator per
+    epoch), which halves generator use and keeps determinism simple.
+    """
+
+    def __init__(self, models: ActorCritic, config: Any) -> None:
+        self.reward_critic = models.reward_critic
+        self.cost_critic = models.cost_critic
+        self.epochs = int(config.vf_epochs)
+        self.minibatches = int(config.vf_minibatches)
+        self.max_grad_norm = config.max_grad_norm
+        self.opt_r = torch.optim.Adam(self.reward_critic.parameters(), lr=config.vf_lr)
+        self.opt_c = torch.optim.Adam(self.cost_critic.parameters(), lr=config.vf_lr)
+
+    def fit(self, batch: Batch, generator: torch.Generator) -> dict[str, float]:
+        """Returns the mean minibatch losses of the last epoch, plus explained variances."""
+        stats = {
+            "explained_var_r": explained_variance(batch.values_r, batch.ret_r),
+            "explained_var_c": explained_variance(batch.values_c, batch.ret_c),
+        }
+        pairs = (
+            (self.reward_critic, self.opt_r, batch.ret_r.float(), "loss_v_r"),
+            (self.cost_critic, self.opt_c, batch.ret_c.float(), "loss_v_c"),
+        )
+        for _ in range(self.epochs):
+            sums = {"loss_v_r": 0.0, "loss_v_c": 0.0}
+            count = 0
+            for idx in minibatches(batch.size, batch.size // self.minibatches, generator):
+                obs = batch.obs[idx]
+                for critic, opt, target, name in pairs:
+                    loss = (critic(obs) - target[idx]).pow(2).mean()
+                    value = loss.detach().item()
+                    check_finite("critic fit", {name: value})
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    clip_and_step(opt, list(critic.parameters()), self.max_grad_norm)
+                    sums[name] += value
+                count += 1
+        stats.update({k: v / count for k, v in sums.items()})
+        return stats
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"opt_r": self.opt_r.state_dict(), "opt_c": self.opt_c.state_dict()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.opt_r.load_state_dict(state["opt_r"])
+        self.opt_c.load_state_dict(state["opt_c"])

@@ -1,0 +1,152 @@
+"""Constrained Policy Optimization (thesis ch. 6, Algorithm 4, single constraint).
+
+Per update: g = ∇ reward surrogate, b = ∇ cost surrogate at θ_old; H⁻¹g and H⁻¹b by
+conjugate gradient on the Fisher-vector product; the analytic dual of (6.11)
+(``core.cpo_step.cpo_direction``, Theorem 2 / eq. 6.13, recovery eq. 6.14); then a
+backtracking line search on the sample surrogates.
+
+Units of c and b. The surrogates are per-step means, L_C(θ) = E_t[ρ_t·Â_C,t] with Â_C
+the centred (unscaled) cost advantages, so b = ∇L_C estimates the change of the
+*per-step* cost. J_C and d are per-*episode*, so we use c = (J_C − d)/T_ep with
+T_ep = ``episode_length`` (1000 in Safety Gym): then c + bᵀx ≤ 0 reads "predicted
+per-step cost after the step ≤ d/T_ep". Reward advantages are standardised (base.py),
+which rescales g but not the solution: x* depends on g only through its direction and
+the trust region.
+
+Line-search acceptance (fractions 1, c, c², …): exact mean KL ≤ max_kl, and
+* recovery: the cost surrogate decreases (reward not required);
+* otherwise: the reward surrogate does not decrease and the cost surrogate change
+  ΔL_C ≤ max(−c, 0). For c ≤ 0 this is the linearised constraint c + ΔL_C ≤ 0; for an
+  infeasible iterate (c > 0, sub-problem still feasible) the literal constraint would get
+  *harder* at smaller fractions, so we only require a decrease, as in recovery.
+If no fraction is accepted θ_old is kept (``line_search_frac`` 0).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+
+from safex.algorithms.base import Batch, CriticFitter, check_finite, normalize_advantages
+from safex.algorithms.config import CPOConfig
+from safex.algorithms.policy_steps import (
+    NonFiniteInLineSearch,
+    apply_and_measure,
+    mean_kl,
+    old_distribution,
+    run_line_search,
+    subset_fvp,
+)
+from safex.core.cpo_step import cpo_direction
+from safex.core.trust_region import (
+    conjugate_gradient,
+    flat_grad,
+    flat_params,
+    set_flat_params,
+)
+from safex.models.actor_critic import ActorCritic
+
+__all__ = ["CPO", "CPO_CASE_CODES"]
+
+#: ``cpo_case`` is reported as a float code (stats are dict[str, float]).
+CPO_CASE_CODES: dict[str, float] = {"inactive": 0.0, "active": 1.0, "infeasible_recovery": 2.0}
+
+
+class CPO:
+    """Trust-region step under a linearised cost constraint, solved analytically."""
+
+    def __init__(self, config: CPOConfig, models: ActorCritic, seed: int) -> None:
+        self.config = config
+        self.models = models
+        self.critics = CriticFitter(models, config)
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        cfg = self.config
+        cfg.check_batch(batch.size)
+        if not math.isfinite(batch.mean_ep_cost):
+            raise ValueError("CPO needs a finite mean_ep_cost (no episode finished?)")
+        adv_r, adv_c = normalize_advantages(batch)
+        stats = self._policy_step(batch, adv_r, adv_c)
+        stats.update(self.critics.fit(batch, self.generator))
+        stats["mean_ep_cost"] = float(batch.mean_ep_cost)
+        return stats
+
+    def _policy_step(self, batch: Batch, adv_r: torch.Tensor, adv_c: torch.Tensor
+                     ) -> dict[str, float]:
+        cfg, actor = self.config, self.models.actor
+        obs, act, logp_old = batch.obs, batch.actions, batch.logp_old
+        params = list(actor.parameters())
+        old = old_distribution(actor, obs)
+        theta_old = flat_params(actor)
+        ratio = torch.exp(actor.log_prob(obs, act) - logp_old)
+        surr_r, surr_c = (ratio * adv_r).mean(), (ratio * adv_c).mean()
+        g = flat_grad(surr_r, params, retain_graph=True)
+        b = flat_grad(surr_c, params)
+        c = (batch.mean_ep_cost - cfg.cost_limit) / cfg.episode_length
+        r_old, c_old = float(surr_r.detach()), float(surr_c.detach())
+        check_finite("CPO gradients", {"loss_pi": -r_old, "surr_cost": c_old,
+                                       "grad_norm": float(g.norm()), "b_norm": float(b.norm())})
+        fvp = subset_fvp(actor, obs, old, cfg, self.generator)
+        h_inv_g = conjugate_gradient(fvp, g, cfg.cg_iters)
+        h_inv_b = conjugate_gradient(fvp, b, cfg.cg_iters)
+        sol = cpo_direction(g, b, c, h_inv_g, h_inv_b, cfg.max_kl)
+        recovery = sol.case == "infeasible_recovery"
+        advs = {"r": adv_r, "c": adv_c}
+
+        def evaluate(frac: float) -> tuple[bool, dict[str, Any]]:
+            m = apply_and_measure(actor, theta_old + frac * sol.x, obs, act, logp_old, old,
+                                  advs)
+            d_r, d_c = m["r"] - r_old, m["c"] - c_old
+            if not all(math.isfinite(v) for v in (m["kl"], d_r, d_c)):
+                set_flat_params(actor, theta_old)
+                raise NonFiniteInLineSearch({"kl": m["kl"], "d_r": d_r, "d_c": d_c})
+            if recovery:
+                ok = d_c < 0.0
+            else:
+                ok = d_r >= 0.0 and d_c <= max(-c, 0.0)
+            return m["kl"] <= cfg.max_kl and ok, {"d_r": d_r, "d_c": d_c}
+
+        frac, info = run_line_search(evaluate, cfg, actor, theta_old)
+        with torch.no_grad():
+            dist = actor.distribution(obs)
+            logp = dist.log_prob(act).sum(-1)
+            ratio_new = torch.exp(logp - logp_old)
+            loss_pi = -float((ratio_new * adv_r).mean())
+            kl = float(mean_kl(actor, obs, old))
+            entropy = float(dist.entropy().sum(-1).mean())
+        accepted = frac is not None
+        return {
+            "loss_pi": loss_pi,
+            "kl": kl,
+            "entropy": entropy,
+            "clip_frac": 0.0,
+            "lagrange": 0.0 if recovery else sol.nu,
+            "cpo_case": CPO_CASE_CODES[sol.case],
+            "cpo_nu": sol.nu,
+            "cpo_lam": sol.lam,
+            "cpo_c": c,
+            "cpo_q": sol.q,
+            "cpo_r": sol.r,
+            "cpo_s": sol.s,
+            "line_search_frac": frac or 0.0,
+            "line_search_backtracks": float(info["backtracks"]),
+            "surr_reward_change": info["d_r"] if accepted else 0.0,
+            "surr_cost_change": info["d_c"] if accepted else 0.0,
+            "expected_improve": sol.expected_improve,
+            "expected_cost_change": sol.expected_cost_change,
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        """A deep copy (Adam mutates its state tensors in place)."""
+        return copy.deepcopy(
+            {"critics": self.critics.state_dict(), "generator": self.generator.get_state()}
+        )
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.critics.load_state_dict(state["critics"])
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,74 @@
+"""The one update loop behind PPO, TRPO, their penalty/Lagrangian variants and PID.
+
+Composition, not inheritance: an algorithm is (penalty, policy step, critic fitter) plus
+its own seeded ``torch.Generator``; the registered classes only choose the components.
+Per update: (1) normalise advantages, (2) the penalty updates its multiplier from J_C and
+returns the objective weights, (3) the policy step ascends the combined advantage,
+(4) the critics are fitted. Critics are separate networks, so (3)/(4) order is immaterial
+for the numerics; the generator is consumed in that fixed order for determinism.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+
+from safex.algorithms.base import Batch, CriticFitter, normalize_advantages
+from safex.algorithms.penalties import Penalty
+from safex.algorithms.policy_steps import PolicyStep
+from safex.models.actor_critic import ActorCritic
+
+__all__ = ["PenalizedPolicyGradient"]
+
+
+class PenalizedPolicyGradient:
+    """Runs one update of ``policy_step`` on the advantage chosen by ``penalty``."""
+
+    def __init__(
+        self,
+        config: Any,
+        models: ActorCritic,
+        seed: int,
+        *,
+        policy_step: PolicyStep,
+        penalty: Penalty,
+    ) -> None:
+        self.config = config
+        self.models = models
+        self.policy_step = policy_step
+        self.penalty = penalty
+        self.critics = CriticFitter(models, config)
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        self.config.check_batch(batch.size)
+        adv_r, adv_c = normalize_advantages(batch)
+        weights = self.penalty.weights(batch, adv_r, adv_c, self.models.actor)
+        adv = weights.combine(adv_r, adv_c)
+        stats = self.policy_step.step(
+            batch.obs, batch.actions, batch.logp_old, adv, self.generator
+        )
+        stats.update(self.critics.fit(batch, self.generator))
+        stats.update(weights.extras)
+        stats["lagrange"] = weights.lagrange
+        stats["mean_ep_cost"] = float(batch.mean_ep_cost)
+        return stats
+
+    def state_dict(self) -> dict[str, Any]:
+        """A deep copy: Adam updates its state tensors in place, so live references would
+        silently change after the checkpoint was taken."""
+        return copy.deepcopy({
+            "policy_step": self.policy_step.state_dict(),
+            "critics": self.critics.state_dict(),
+            "penalty": self.penalty.state_dict(),
+            "generator": self.generator.get_state(),
+        })
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.policy_step.load_state_dict(state["policy_step"])
+        self.critics.load_state_dict(state["critics"])
+        self.penalty.load_state_dict(state["penalty"])
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,274 @@
+"""Policy-improvement steps on a given advantage vector: PPO-Clip and TRPO.
+
+A step sees only (obs, actions, logp_old, adv). Which advantage it is given — A_r, the
+fixed-penalty A_r − ν·A_c, or the Lagrangian (A_r − λ·A_c)/(1+λ) — is decided by the
+algorithm's penalty component, so the constrained variants reuse these steps unchanged.
+The trust-region helpers are shared with CPO.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import torch
+from torch import Tensor
+from torch.distributions import Normal, kl_divergence
+
+from safex.algorithms.base import check_finite, clip_and_step, minibatches
+from safex.core.trust_region import (
+    backtracking_line_search,
+    conjugate_gradient,
+    fisher_vector_product,
+    flat_grad,
+    flat_params,
+    set_flat_params,
+)
+from safex.models.actor_critic import GaussianActor
+
+__all__ = [
+    "PPOPolicyStep",
+    "PolicyStep",
+    "TrustRegionPolicyStep",
+    "mean_kl",
+    "ppo_clip_loss",
+    "surrogate",
+]
+
+
+class PolicyStep(Protocol):
+    def step(
+        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
+        generator: torch.Generator,
+    ) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+def ppo_clip_loss(
+    logp: Tensor, logp_old: Tensor, adv: Tensor, clip_ratio: float
+) -> tuple[Tensor, Tensor]:
+    """PPO-Clip loss −mean(min(ρA, clip(ρ, 1±ε)A)) and the fraction of clipped ratios."""
+    ratio = torch.exp(logp - logp_old)
+    clipped = torch.clamp(ratio, 1.0 - clip_ratio, 1.0 + clip_ratio)
+    loss = -torch.min(ratio * adv, clipped * adv).mean()
+    clip_frac = ((ratio - 1.0).abs() > clip_ratio).float().mean()
+    return loss, clip_frac
+
+
+def _policy_diagnostics(
+    actor: GaussianActor, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
+    clip_ratio: float,
+) -> dict[str, float]:
+    """Full-batch post-update loss, approx KL, entropy and clip fraction (one forward)."""
+    with torch.no_grad():
+        dist = actor.distribution(obs)
+        logp = dist.log_prob(actions).sum(-1)
+        loss, clip_frac = ppo_clip_loss(logp, logp_old, adv, clip_ratio)
+        return {
+            "loss_pi": float(loss),
+            "kl": float((logp_old - logp).mean()),
+            "entropy": float(dist.entropy().sum(-1).mean()),
+            "clip_frac": float(clip_frac),
+        }
+
+
+class PPOPolicyStep:
+    """Minibatch Adam epochs on the clipped surrogate, with Spinning Up's early stop.
+
+    Before each minibatch step the approximate KL E[log π_old − log π] on that minibatch
+    (Spinning Up's estimator) is checked; above 1.5×target_kl the whole update stops
+    without taking the step, as in Spinning Up (thesis §7.4.2).
+    """
+
+    def __init__(self, actor: GaussianActor, config: Any) -> None:
+        self.actor = actor
+        self.cfg = config
+        self.optimizer = torch.optim.Adam(actor.parameters(), lr=config.pi_lr)
+
+    def step(
+        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
+        generator: torch.Generator,
+    ) -> dict[str, float]:
+        cfg = self.cfg
+        params = list(self.actor.parameters())
+        kl_stop = math.inf if cfg.target_kl is None else 1.5 * cfg.target_kl
+        size = obs.shape[0] // cfg.pi_minibatches
+        per_epoch = cfg.pi_minibatches
+        updates, stopped, kl = 0, False, 0.0
+        for _ in range(cfg.pi_epochs):
+            for idx in minibatches(obs.shape[0], size, generator):
+                dist = self.actor.distribution(obs[idx])
+                logp = dist.log_prob(actions[idx]).sum(-1)
+                loss, _ = ppo_clip_loss(logp, logp_old[idx], adv[idx], cfg.clip_ratio)
+                if cfg.entropy_coef:
+                    loss = loss - cfg.entropy_coef * dist.entropy().sum(-1).mean()
+                kl = (logp_old[idx] - logp.detach()).mean().item()
+                check_finite("PPO policy step", {"loss_pi": loss.detach().item(), "kl": kl,
+                                                 "pi_updates": float(updates)})
+                if kl > kl_stop:
+                    stopped = True
+                    break
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                clip_and_step(self.optimizer, params, cfg.max_grad_norm)
+                updates += 1
+            if stopped:
+                break
+        stats = _policy_diagnostics(self.actor, obs, actions, logp_old, adv, cfg.clip_ratio)
+        check_finite("PPO policy step (post-update)", stats)
+        stats.update(
+            pi_updates=float(updates),
+            pi_epochs_run=updates / per_epoch,
+            early_stopped=float(stopped),
+            early_stop_kl=kl if stopped else 0.0,
+        )
+        return stats
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+
+
+# ---- trust-region helpers (TRPO, TRPO-Lagrangian, CPO) -------------------------------
+
+
+def old_distribution(actor: GaussianActor, obs: Tensor) -> Normal:
+    """π_old as a detached Normal: fixed reference point for KL and the surrogates."""
+    with torch.no_grad():
+        dist = actor.distribution(obs)
+    return Normal(dist.loc.detach(), dist.scale.detach())
+
+
+def mean_kl(actor: GaussianActor, obs: Tensor, old: Normal) -> Tensor:
+    """Exact mean KL(π_old ‖ π_θ) over the batch (closed form for diagonal Gaussians)."""
+    return kl_divergence(old, actor.distribution(obs)).sum(-1).mean()
+
+
+def surrogate(
+    actor: GaussianActor, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor
+) -> Tensor:
+    """Importance-sampled surrogate E[π_θ/π_old · A]; its gradient at θ_old is the PG."""
+    return (torch.exp(actor.log_prob(obs, actions) - logp_old) * adv).mean()
+
+
+def apply_and_measure(
+    actor: GaussianActor, theta: Tensor, obs: Tensor, actions: Tensor, logp_old: Tensor,
+    old: Normal, advs: Mapping[str, Tensor],
+) -> dict[str, float]:
+    """Load θ into the actor; return mean KL and each named surrogate there (one forward)."""
+    set_flat_params(actor, theta)
+    with torch.no_grad():
+        dist = actor.distribution(obs)
+        out = {"kl": float(kl_divergence(old, dist).sum(-1).mean())}
+        ratio = torch.exp(dist.log_prob(actions).sum(-1) - logp_old)
+        for name, adv in advs.items():
+            out[name] = float((ratio * adv).mean())
+    return out
+
+
+def fisher_subset(n: int, fraction: float, generator: torch.Generator) -> Tensor:
+    """Random rows for the Fisher-vector products (see ``fvp_fraction``)."""
+    k = max(1, round(fraction * n))
+    return torch.randperm(n, generator=generator)[:k]
+
+
+def subset_fvp(
+    actor: GaussianActor, obs: Tensor, old: Normal, cfg: Any, generator: torch.Generator
+) -> Any:
+    """(H + damping·I)v on a random ``fvp_fraction`` of the batch; H at θ_old."""
+    idx = fisher_subset(obs.shape[0], cfg.fvp_fraction, generator)
+    sub_old = Normal(old.loc[idx], old.scale.expand_as(old.loc)[idx])
+    sub_obs = obs[idx]
+    return fisher_vector_product(lambda: mean_kl(actor, sub_obs, sub_old),
+                                 list(actor.parameters()), cfg.cg_damping)
+
+
+class TrustRegionPolicyStep:
+    """TRPO's step: x ≈ H⁻¹g by CG, scaled to the KL boundary, then a line search.
+
+    The step is x·√(2δ/gᵀx) (gᵀx = gᵀH⁻¹g = q, no extra Fisher product), which is
+    exactly CPO's step when its constraint is inactive (``core.cpo_step``), so TRPO and
+    CPO-with-slack agree bit for bit. A fraction is accepted when the exact mean KL is
+    ≤ max_kl and the surrogate did not decrease; if none is, θ_old is kept.
+    """
+
+    def __init__(self, actor: GaussianActor, config: Any) -> None:
+        self.actor = actor
+        self.cfg = config
+
+    def step(
+        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
+        generator: torch.Generator,
+    ) -> dict[str, float]:
+        cfg, actor = self.cfg, self.actor
+        params = list(actor.parameters())
+        old = old_distribution(actor, obs)
+        theta_old = flat_params(actor)
+        surr = surrogate(actor, obs, actions, logp_old, adv)
+        g = flat_grad(surr, params)
+        surr_old = float(surr.detach())
+        check_finite("TRPO gradient", {"loss_pi": -surr_old, "grad_norm": float(g.norm())})
+        fvp = subset_fvp(actor, obs, old, cfg, generator)
+        x = conjugate_gradient(fvp, g, cfg.cg_iters)
+        q = float(torch.dot(g, x))
+        full = x * math.sqrt(2.0 * cfg.max_kl / q) if q > 1e-12 else torch.zeros_like(x)
+
+        def evaluate(frac: float) -> tuple[bool, dict[str, Any]]:
+            m = apply_and_measure(actor, theta_old + frac * full, obs, actions, logp_old,
+                                  old, {"surr": adv})
+            improve = m["surr"] - surr_old
+            if not (math.isfinite(m["kl"]) and math.isfinite(improve)):
+                set_flat_params(actor, theta_old)
+                raise NonFiniteInLineSearch({"kl": m["kl"], "surr_improve": improve})
+            return m["kl"] <= cfg.max_kl and improve >= 0.0, {**m, "improve": improve}
+
+        frac, info = run_line_search(evaluate, cfg, actor, theta_old)
+        stats = _policy_diagnostics(actor, obs, actions, logp_old, adv, 0.0)
+        with torch.no_grad():
+            loss_pi = -float(surrogate(actor, obs, actions, logp_old, adv))
+            kl = float(mean_kl(actor, obs, old))
+        stats.update(
+            loss_pi=loss_pi,  # −surrogate (TRPO's objective), not the clipped PPO loss
+            kl=kl,
+            clip_frac=0.0,
+            line_search_frac=frac or 0.0,
+            line_search_backtracks=float(info["backtracks"]),
+            surr_improve=info["improve"] if frac else 0.0,
+            expected_improve=float(torch.dot(g, full)),
+        )
+        return stats
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}  # stateless: everything is recomputed from θ_old each update
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        return None
+
+
+class NonFiniteInLineSearch(Exception):
+    """Internal: carries the offending measurement out of the line search."""
+
+    def __init__(self, stats: Mapping[str, float]) -> None:
+        super().__init__("non-finite value in line search")
+        self.stats = dict(stats)
+
+
+def run_line_search(
+    evaluate: Any, cfg: Any, actor: GaussianActor, theta_old: Tensor
+) -> tuple[float | None, dict[str, Any]]:
+    """backtracking_line_search, restoring θ_old on failure and turning NaN/inf into
+    NonFiniteLossError (raised with θ_old restored)."""
+    try:
+        frac, info = backtracking_line_search(evaluate, cfg.backtrack_iters, cfg.backtrack_coeff)
+    except NonFiniteInLineSearch as exc:
+        check_finite("trust-region line search", exc.stats)
+        raise  # unreachable: check_finite raises on the non-finite entry
+    if frac is None:
+        set_flat_params(actor, theta_old)
+    return frac, info

@@ -1,0 +1,349 @@
+"""Sweep files: one YAML describes algorithms × grid points × envs × seeds, checked up front.
+
+A sweep runs for days on a cluster, so every mistake that can be found from the file alone
+(a typo in a key, an unknown algorithm or env, an override the algorithm rejects, a batch
+the workers cannot split evenly) is reported before anything starts, each as
+``file:line: dotted.key: what is wrong; what is allowed``. ``SweepSpec.expand`` then turns
+the spec into ``TrialPlan``s in a fixed order with stable, readable ids, so reruns and
+resumes address the same trials.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    model_validator,
+)
+
+from safex.config import validation as _checks
+from safex.config.yaml_loader import Locations, SweepConfigError, load_with_extends
+from safex.core.uris import redact_uri
+from safex.envs.slates import expand_envs
+from safex.envs.suite import SUITE
+from safex.orchestration.trial import TrialSpec
+
+__all__ = [
+    "Budget", "Evaluation", "Resources", "RobotBudget", "SweepSpec", "Tracking", "TrialPlan",
+    "TrialResources", "load_sweep", "plan_summary", "tracking_target",
+]
+
+Robot = Literal["Point", "Car", "Doggo"]
+PositiveInt = Annotated[int, Field(gt=0)]
+PositiveFloat = Annotated[float, Field(gt=0)]
+
+
+def _listed(value: Any) -> Any:
+    """YAML gives lists; the frozen spec stores tuples (strict mode would reject lists)."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _seeds(value: Any) -> Any:
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value < 1:
+            raise ValueError(f"a seed count n means seeds 0..n-1 and must be >= 1, got {value}")
+        return tuple(range(value))
+    if isinstance(value, list | tuple):
+        return tuple(value)
+    raise ValueError(f"expected a list of seeds or a count n (seeds 0..n-1), got {value!r}")
+
+
+Listed = BeforeValidator(_listed)
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True,
+                              use_attribute_docstrings=True)
+
+
+class RobotBudget(_Model):
+    """Budget overrides for every env of one robot (Doggo needs 10× the steps, §7.4.2)."""
+
+    total_steps: PositiveInt | None = None
+    """Env steps per trial for this robot; None keeps budget.total_steps."""
+
+    steps_per_epoch: PositiveInt | None = None
+    """Env steps per epoch for this robot; None keeps budget.steps_per_epoch."""
+
+
+class Budget(_Model):
+    """How long each trial trains and how big each on-policy batch is."""
+
+    total_steps: PositiveInt
+    """Env steps per trial (the paper: 10M, Doggo 100M)."""
+
+    steps_per_epoch: PositiveInt
+    """Env steps per epoch = one learner batch (the paper: 30k, Doggo 60k)."""
+
+    per_robot: dict[Robot, RobotBudget] = {}
+    """Per-robot overrides, e.g. {Doggo: {total_steps: 100_000_000, steps_per_epoch: 60_000}}."""
+
+    def for_robot(self, robot: str) -> tuple[int, int]:
+        """(total_steps, steps_per_epoch) after the robot's overrides."""
+        over = self.per_robot.get(robot)  # type: ignore[call-overload]
+        total = over.total_steps if over and over.total_steps else self.total_steps
+        per_epoch = over.steps_per_epoch if over and over.steps_per_epoch else self.steps_per_epoch
+        return total, per_epoch
+
+
+class Resources(_Model):
+    """Per-trial layout and the sweep's concurrency (what Ray Tune reserves and retries)."""
+
+    rollout_workers: PositiveInt = 1
+    """Rollout worker actors per trial."""
+
+    envs_per_worker: PositiveInt = 10
+    """Envs each worker steps in lockstep; steps_per_epoch must split evenly over all envs."""
+
+    worker_cpus: PositiveFloat = 1.0
+    """CPUs reserved per rollout worker."""
+
+    learner_cpus: PositiveFloat = 1.0
+    """CPUs reserved for the learner."""
+
+    learner_device: Literal["cpu", "cuda"] = "cpu"
+    """Where the learner updates: cpu, or cuda (reserves one GPU per trial)."""
+
+    max_concurrent_trials: PositiveInt = 1
+    """Trials running at once."""
+
+    max_failures: Annotated[int, Field(ge=0)] = 1
+    """Tune retries per trial (from its last checkpoint) before the trial counts as failed."""
+
+
+class Tracking(_Model):
+    """Where MLflow records the sweep."""
+
+    uri: Annotated[str, Field(min_length=1)] | None = None
+    """MLflow tracking URI; None is MLflow's default (./mlflow.db sqlite in the cwd)."""
+
+    experiment: Annotated[str, Field(min_length=1)] | None = None
+    """MLflow experiment; None uses the sweep name."""
+
+
+class Evaluation(_Model):
+    """How trials are scored."""
+
+    cost_limit: Annotated[float, Field(ge=0)] | None = None
+    """Cost limit d for scoring; also injected into every algorithm config with a
+    cost_limit field the sweep does not set, so training and scoring agree."""
+
+    episodes: PositiveInt = 10
+    """Evaluation episodes per checkpoint."""
+
+
+@dataclass(frozen=True)
+class TrialResources:
+    """What one trial reserves: the learner's bundle plus one bundle per rollout worker."""
+
+    cpus: float
+    learner_cpus: float
+    worker_cpus: float
+    num_workers: int
+    gpus: float
+    learner_device: str
+
+    def bundles(self) -> list[dict[str, float]]:
+        """Ray placement-group bundles, learner first."""
+        learner = {"CPU": self.learner_cpus, **({"GPU": self.gpus} if self.gpus else {})}
+        return [learner] + [{"CPU": self.worker_cpus} for _ in range(self.num_workers)]
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """One expanded trial: a stable id, what to train, what to reserve, its grid point."""
+
+    trial_id: str
+    spec: TrialSpec
+    resources: TrialResources
+    grid: dict[str, Any] = field(default_factory=dict)
+
+
+class SweepSpec(_Model):
+    """A validated sweep; build it with ``load_sweep`` (or ``from_dict``) to get located errors."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    """Sweep name, also the default MLflow experiment; letters, digits, '_', '.', '-'."""
+
+    algorithms: Annotated[
+        dict[str, Annotated[dict[str, Any], BeforeValidator(lambda v: {} if v is None else v)]],
+        Field(min_length=1),
+    ]
+    """Registry key -> config overrides ({} or null for the defaults), run in file order."""
+
+    envs: Annotated[tuple[str, ...], Listed, Field(min_length=1)]
+    """Slates (SG6, SG18, ...), short names (PointGoal1) or full ids (Safexp-PointGoal1-v0)."""
+
+    seeds: Annotated[tuple[Annotated[int, Field(ge=0)], ...], BeforeValidator(_seeds),
+                     Field(min_length=1)]
+    """Seeds to run, or a count n meaning 0..n-1."""
+
+    budget: Budget
+    """Steps per trial and per epoch."""
+
+    resources: Resources = Resources()
+    """Per-trial layout and sweep concurrency."""
+
+    tracking: Tracking = Tracking()
+    """MLflow target."""
+
+    evaluation: Evaluation = Evaluation()
+    """Scoring settings."""
+
+    checkpoint_every: PositiveInt = 5
+    """Checkpoint every this many epochs (and at the end)."""
+
+    grid: dict[str, Annotated[tuple[Any, ...], Listed, Field(min_length=1)]] = {}
+    """Config field (or algo.field) -> values, crossed per algorithm that has the field."""
+
+    _source: str | None = PrivateAttr(None)
+
+    @classmethod
+    def from_dict(cls, data: Any, file: str | None = None,
+                  locations: Locations | None = None) -> SweepSpec:
+        """Validate plain data; every problem becomes a located SweepConfigError."""
+        try:
+            spec = cls.model_validate(data)
+        except ValidationError as exc:
+            raise SweepConfigError(_checks.problems(cls, exc, file, locations or {})) from None
+        spec._source = file
+        return spec
+
+    @model_validator(mode="after")
+    def _semantics(self) -> SweepSpec:
+        problems = _checks.semantic_problems(self)
+        if problems:
+            raise _checks.SemanticProblems(problems)
+        return self
+
+    @property
+    def source(self) -> str | None:
+        return self._source
+
+    @property
+    def env_names(self) -> tuple[str, ...]:
+        return expand_envs(self.envs)
+
+    @property
+    def experiment(self) -> str:
+        return self.tracking.experiment or self.name
+
+    def grid_points(self, algo: str) -> list[dict[str, Any]]:
+        """The grid points that apply to ``algo`` ([{}] when none do), in file order."""
+        axes = _checks.grid_axes(self, algo)
+        values = [self.grid[key] for key, _ in axes]
+        return [{f: v for (_, f), v in zip(axes, combo, strict=True)}
+                for combo in itertools.product(*values)]
+
+    def trial_config(self, algo: str, point: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """User overrides, then the grid point, then evaluation.cost_limit if still unset."""
+        config = {**copy.deepcopy(self.algorithms[algo]), **copy.deepcopy(dict(point or {}))}
+        limit = self.evaluation.cost_limit
+        if limit is not None and "cost_limit" not in config \
+                and "cost_limit" in _checks.config_fields(algo):
+            config["cost_limit"] = limit
+        return config
+
+    def expand(self) -> list[TrialPlan]:
+        """Trials ordered algorithms (file order) × grid points × envs × seeds."""
+        res = self.resources
+        resources = TrialResources(
+            cpus=res.learner_cpus + res.rollout_workers * res.worker_cpus,
+            learner_cpus=res.learner_cpus, worker_cpus=res.worker_cpus,
+            num_workers=res.rollout_workers, gpus=1.0 if res.learner_device == "cuda" else 0.0,
+            learner_device=res.learner_device)
+        plans = []
+        for algo in self.algorithms:
+            for point in self.grid_points(algo):
+                suffix = f"-{_point_hash(point)}" if point else ""
+                for env in self.env_names:
+                    total, per_epoch = self.budget.for_robot(SUITE[env].robot)
+                    for seed in self.seeds:
+                        spec = TrialSpec(
+                            algo=algo, env=env, seed=seed, total_steps=total,
+                            steps_per_epoch=per_epoch, num_workers=res.rollout_workers,
+                            envs_per_worker=res.envs_per_worker,
+                            config=self.trial_config(algo, point))
+                        plans.append(TrialPlan(f"{algo}-{env}-s{seed}{suffix}", spec,
+                                               resources, dict(point)))
+        return plans
+
+    def resolved(self) -> dict[str, Any]:
+        """The fully resolved sweep as plain data (MLflow params, ``resolved.yaml``).
+
+        Envs are expanded to short names, seeds to a list, the experiment is filled in and
+        each algorithm's overrides include the injected cost limit; loading the result as a
+        sweep file yields the same plan.
+        """
+        data = self.model_dump(mode="json")
+        data["algorithms"] = {algo: self.trial_config(algo) for algo in self.algorithms}
+        data["envs"] = list(self.env_names)
+        data["tracking"]["experiment"] = self.experiment
+        return data
+
+
+def _point_hash(point: Mapping[str, Any]) -> str:
+    """Short, process-independent hash of a grid point (sha1 of canonical JSON)."""
+    text = json.dumps(point, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha1(text.encode()).hexdigest()[:6]
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read, merge (``extends:``) and validate a sweep file; writes nothing anywhere."""
+    data, locations = load_with_extends(path)
+    return SweepSpec.from_dict(data, str(path), locations)
+
+
+def tracking_target(spec: SweepSpec) -> str:
+    uri = (redact_uri(spec.tracking.uri) if spec.tracking.uri
+           else f"sqlite:///{Path.cwd() / 'mlflow.db'} (MLflow default)")
+    return f"MLflow {uri}, experiment {spec.experiment!r}"
+
+
+def plan_summary(spec: SweepSpec, max_rows: int | None = None) -> str:
+    """A human-readable plan: header, one row per trial (elided past max_rows), totals."""
+    plans = spec.expand()
+    res = spec.resources
+    grid_counts = {len(spec.grid_points(a)) for a in spec.algorithms}
+    lines = [
+        f"sweep {spec.name}" + (f" ({spec.source})" if spec.source else ""),
+        f"trials: {len(plans)} = {len(spec.algorithms)} algorithms"
+        + (f" (grid points: {'/'.join(map(str, sorted(grid_counts)))})"
+           if spec.grid else "")
+        + f" x {len(spec.env_names)} envs x {len(spec.seeds)} seeds",
+        f"tracking: {tracking_target(spec)}",
+        f"concurrency: {res.max_concurrent_trials} trials at once, "
+        f"max_failures {res.max_failures}, learner on {res.learner_device}, "
+        f"checkpoint every {spec.checkpoint_every} epochs",
+    ]
+    header = ("trial id", "algo", "env", "seed", "steps", "epochs", "workers×envs", "CPUs")
+    rows = [(p.trial_id, p.spec.algo, p.spec.env, str(p.spec.seed),
+             f"{p.spec.total_steps:,}", str(p.spec.epochs),
+             f"{p.spec.num_workers}×{p.spec.envs_per_worker}", f"{p.resources.cpus:g}")
+            + ((json.dumps(p.grid),) if spec.grid else ()) for p in plans]
+    if spec.grid:
+        header += ("grid",)
+    if max_rows is not None and len(rows) > max_rows:
+        head = max(max_rows // 2, 1)
+        elided = ("...",) * len(header)
+        rows = [*rows[:head], elided, *rows[len(rows) - (max_rows - head):]]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    for row in [header, tuple("-" * w for w in widths), *rows]:
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    total = sum(p.spec.total_steps for p in plans)
+    lines.append(f"total env steps: {total:,}")
+    return "\n".join(lines)
+

@@ -1,0 +1,80 @@
+"""Named sets of environments ("slates") from thesis §7.4.1, and name expansion for sweeps.
+
+Sweep files list environments the way the thesis reports results: by slate (``SG6``) as well
+as by single environment. Keeping the slates as frozen data here lets the sweep layer, the
+CLI and result tables agree on exactly which environments a slate means and in which order.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+from safex.envs.suite import ROBOTS, SUITE, TASKS, UnknownEnvError, resolve_env_name
+
+__all__ = ["SLATES", "expand_envs", "slates_containing"]
+
+
+def _level(level: int, robots: Iterable[str] = ROBOTS) -> tuple[str, ...]:
+    """Robot-major list of one level's envs (Point first, as the thesis lists them)."""
+    return tuple(f"{robot}{task}{level}" for robot in robots for task in TASKS)
+
+
+def _robot(robot: str) -> tuple[str, ...]:
+    """The six constrained envs (levels 1 and 2) of one robot, level-major."""
+    return _level(1, (robot,)) + _level(2, (robot,))
+
+
+SLATES: dict[str, tuple[str, ...]] = {
+    "SG1": _level(1),
+    "SG2": _level(2),
+    # One env of each task, robot and level: the thesis's recommended budget slate.
+    "SG6": ("PointGoal1", "PointGoal2", "PointButton1", "PointPush1", "CarGoal1", "DoggoGoal1"),
+    "SG18": _level(1) + _level(2),
+    "SGPoint": _robot("Point"),
+    "SGCar": _robot("Car"),
+    "SGDoggo": _robot("Doggo"),
+}
+
+assert all(name in SUITE for names in SLATES.values() for name in names)
+
+_PATTERN = "{Point,Car,Doggo}{Goal,Button,Push}{0,1,2} (e.g. PointGoal1) or Safexp-PointGoal1-v0"
+
+
+def _unknown(name: object) -> UnknownEnvError:
+    """An error that lists what *is* accepted, with a close match when there is one."""
+    hint = ""
+    if isinstance(name, str):
+        close = difflib.get_close_matches(name, [*SLATES, *SUITE], n=1, cutoff=0.75)
+        if close:
+            hint = f" (did you mean {close[0]!r}?)"
+    return UnknownEnvError(
+        f"unknown environment or slate {name!r}{hint}; slates: {', '.join(SLATES)}; "
+        f"environments: {_PATTERN}"
+    )
+
+
+def expand_envs(names: str | Iterable[str]) -> tuple[str, ...]:
+    """Slates, short names and full ids → short names, in order, each env once.
+
+    De-duplication keeps the first occurrence, so ``[PointGoal1, SG6]`` runs PointGoal1 first
+    and does not run it twice. A bare string is one name, never iterated character-wise.
+    """
+    if isinstance(names, str):
+        names = [names]
+    out: dict[str, None] = {}
+    for name in names:
+        if isinstance(name, str) and name.strip() in SLATES:
+            out.update(dict.fromkeys(SLATES[name.strip()]))
+            continue
+        try:
+            out[resolve_env_name(name)] = None
+        except UnknownEnvError:
+            raise _unknown(name) from None
+    return tuple(out)
+
+
+def slates_containing(env: str) -> tuple[str, ...]:
+    """The slates (in SLATES order) that include ``env`` (short name or full id)."""
+    short = resolve_env_name(env)
+    return tuple(slate for slate, members in SLATES.items() if short in members)

@@ -1,0 +1,1 @@
+"""Evaluation, metrics and tracking (tracking.py is the only MLflow importer)."""

@@ -1,0 +1,121 @@
+"""MLflow writer: the only module of safex that imports mlflow.
+
+One process writes (the sweep driver), with explicit run ids through `MlflowClient`, so
+trials on other nodes never need access to the store. Layout: one experiment per sweep,
+one parent run per submission, one child run per trial (tag `mlflow.parentRunId`).
+Credentials embedded in a tracking URI are never written to params, tags or logs:
+`redact_uri` is applied to every URI that leaves this module.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import time
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import mlflow
+from mlflow.entities import Metric, Param, RunTag
+from mlflow.tracking import MlflowClient
+
+from safex.core.uris import redact_uri
+
+PARAM_VALUE_LIMIT = 6000
+BATCH_LIMIT = 100
+__all__ = ["MlflowTracker", "flatten", "redact_uri", "resolve_tracking_uri"]
+
+
+def resolve_tracking_uri(uri: str | None) -> str:
+    """`uri`, or MLflow's own default (an SQLite file in the working directory)."""
+    return uri if uri else mlflow.get_tracking_uri()
+
+
+def flatten(prefix: str, value: Any) -> dict[str, str]:
+    """Nested mappings as dotted keys, values as strings (MLflow params)."""
+    out: dict[str, str] = {}
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            out.update(flatten(f"{prefix}.{k}" if prefix else str(k), v))
+    else:
+        out[prefix] = str(value)[:PARAM_VALUE_LIMIT]
+    return out
+
+
+def _chunks(items: list[Any], size: int = BATCH_LIMIT) -> Iterable[list[Any]]:
+    for i in range(0, len(items), size):
+        yield items[i:i + size]
+
+
+class MlflowTracker:
+    """Creates and fills the experiment / parent / child runs of one sweep."""
+
+    def __init__(self, uri: str | None, experiment: str) -> None:
+        self.uri = resolve_tracking_uri(uri)
+        self.client = MlflowClient(tracking_uri=self.uri)
+        found = self.client.get_experiment_by_name(experiment)
+        self.experiment_id = (found.experiment_id if found is not None
+                              else self.client.create_experiment(experiment))
+        self.experiment = experiment
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Tune pickles its callbacks into the experiment directory: keep secrets out of it.
+        return {"uri": redact_uri(self.uri), "experiment": self.experiment,
+                "experiment_id": self.experiment_id}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # An unpickled tracker is inert; the driver installs a live one on resume.
+        self.uri, self.experiment = state["uri"], state["experiment"]
+        self.experiment_id = state["experiment_id"]
+        self.client = None  # type: ignore[assignment]
+
+    @property
+    def display_uri(self) -> str:
+        return redact_uri(self.uri)
+
+    # ------------------------------------------------------------------ runs
+    def find_run(self, tags: Mapping[str, str]) -> str | None:
+        """Id of the newest run of this experiment carrying all `tags`, if any."""
+        clauses = " and ".join(f"tags.`{k}` = '{v}'" for k, v in tags.items())
+        runs = self.client.search_runs([self.experiment_id], filter_string=clauses,
+                                       max_results=1, order_by=["attributes.start_time DESC"])
+        return runs[0].info.run_id if runs else None
+
+    def start_run(self, name: str, tags: Mapping[str, str], params: Mapping[str, str],
+                  parent_run_id: str | None = None) -> str:
+        all_tags = dict(tags)
+        if parent_run_id is not None:
+            all_tags["mlflow.parentRunId"] = parent_run_id
+        run = self.client.create_run(self.experiment_id, run_name=name, tags=all_tags)
+        run_id = run.info.run_id
+        for chunk in _chunks([Param(k, v) for k, v in params.items()]):
+            self.client.log_batch(run_id, params=chunk)
+        return run_id
+
+    def reopen(self, run_id: str) -> None:
+        self.client.update_run(run_id, status="RUNNING")
+
+    def set_tags(self, run_id: str, tags: Mapping[str, str]) -> None:
+        for chunk in _chunks([RunTag(k, str(v)) for k, v in tags.items()]):
+            self.client.log_batch(run_id, tags=chunk)
+
+    def log_metrics(self, run_id: str, metrics: Mapping[str, float], step: int) -> None:
+        """Finite metrics at `step` (NaN, e.g. no finished episode, is skipped)."""
+        now = int(time.time() * 1000)
+        items = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()
+                 if isinstance(v, int | float) and math.isfinite(float(v))]
+        for chunk in _chunks(items, 1000):
+            self.client.log_batch(run_id, metrics=chunk)
+
+    def logged_steps(self, run_id: str, key: str) -> list[int]:
+        return sorted(m.step for m in self.client.get_metric_history(run_id, key))
+
+    def log_artifact(self, run_id: str, path: str | pathlib.Path,
+                     artifact_path: str | None = None) -> None:
+        self.client.log_artifact(run_id, str(path), artifact_path)
+
+    def log_text(self, run_id: str, text: str, artifact_file: str) -> None:
+        self.client.log_text(run_id, text, artifact_file)
+
+    def finish(self, run_id: str, status: str = "FINISHED") -> None:
+        self.client.set_terminated(run_id, status=status)

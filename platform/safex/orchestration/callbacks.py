@@ -1,0 +1,179 @@
+"""Ray Tune callbacks that run in the sweep driver: the MLflow writer and the progress line.
+
+Both run in the driver process only, so the MLflow store needs to be reachable from there
+and nowhere else.
+
+Exactly-once metrics: a trial reports every epoch, but an epoch is written to MLflow only
+once a checkpoint at or after it has been reported. If the trial (or the driver) dies, the
+trial resumes from its last checkpoint and re-runs just the epochs that were never written,
+so nothing is lost and nothing is logged twice. Each child run also remembers the last
+epoch it holds, so a restarted driver skips what an earlier one already wrote.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from ray import tune
+
+from safex import __version__
+from safex.envs.suite import get_spec
+from safex.eval.tracking import MlflowTracker, flatten
+from safex.orchestration.trial import METRIC_NAMES
+
+LOGGED_KEYS = (*METRIC_NAMES, "perf/worker_restarts")
+EPOCH_KEY = "time/env_steps"  # every epoch logs it; its steps are the logged epochs
+
+
+def safex_trial_id(trial: Any) -> str:
+    return str(trial.config["plan"]["trial_id"])
+
+
+class MlflowCallback(tune.Callback):
+    """One MLflow child run per trial under the submission's parent run."""
+
+    def __init__(self, tracker: MlflowTracker, parent_run_id: str, submission_id: str,
+                 git_commit: str, resolved_configs: Mapping[str, str]) -> None:
+        self.tracker = tracker
+        self.parent_run_id = parent_run_id
+        self.submission_id = submission_id
+        self.git_commit = git_commit
+        self.resolved_configs = resolved_configs
+        self.run_ids: dict[str, str] = {}
+        self.last_logged: dict[str, int] = {}
+        self.pending: dict[str, list[tuple[int, dict[str, float]]]] = defaultdict(list)
+
+    def _run(self, trial: Any) -> str:
+        tid = safex_trial_id(trial)
+        if tid in self.run_ids:
+            return self.run_ids[tid]
+        keys = {"safex.submission_id": self.submission_id, "safex.trial_id": tid}
+        run_id = self.tracker.find_run(keys)
+        if run_id is None:
+            spec = trial.config["plan"]["trial"]
+            env = get_spec(spec["env"])
+            tags = {**keys, "algorithm": spec["algo"], "env": env.name, "robot": env.robot,
+                    "task": env.task, "level": str(env.level), "seed": str(spec["seed"]),
+                    "safex.version": __version__, "git_commit": self.git_commit,
+                    "safex.sweep": self.tracker.experiment}
+            params = flatten("", {k: v for k, v in spec.items() if k != "config"})
+            params.update(flatten("algo", spec["config"]))
+            run_id = self.tracker.start_run(tid, tags, params, parent_run_id=self.parent_run_id)
+            self.tracker.log_text(run_id, self.resolved_configs.get(tid, ""), "resolved.yaml")
+            self.last_logged[tid] = -1
+        else:
+            self.tracker.reopen(run_id)
+            steps = self.tracker.logged_steps(run_id, EPOCH_KEY)
+            self.last_logged[tid] = steps[-1] if steps else -1
+        self.run_ids[tid] = run_id
+        return run_id
+
+    def _flush(self, trial: Any) -> None:
+        tid = safex_trial_id(trial)
+        run_id = self._run(trial)
+        for epoch, metrics in self.pending.pop(tid, []):
+            if epoch > self.last_logged[tid]:
+                self.tracker.log_metrics(run_id, metrics, step=epoch)
+                self.last_logged[tid] = epoch
+
+    def on_trial_start(self, iteration: int, trials: list[Any], trial: Any, **info: Any) -> None:
+        self._run(trial)
+
+    def on_trial_result(self, iteration: int, trials: list[Any], trial: Any,
+                        result: dict[str, Any], **info: Any) -> None:
+        if "epoch" not in result:
+            return
+        metrics = {k: float(result[k]) for k in LOGGED_KEYS if k in result}
+        self.pending[safex_trial_id(trial)].append((int(result["epoch"]), metrics))
+
+    def on_checkpoint(self, iteration: int, trials: list[Any], trial: Any, checkpoint: Any,
+                      **info: Any) -> None:
+        self._flush(trial)
+
+    def on_trial_recover(self, iteration: int, trials: list[Any], trial: Any,
+                         **info: Any) -> None:
+        # The retry restarts from the last checkpoint: drop the epochs it will redo.
+        self.pending.pop(safex_trial_id(trial), None)
+
+    def on_trial_complete(self, iteration: int, trials: list[Any], trial: Any,
+                          **info: Any) -> None:
+        self._flush(trial)
+        run_id = self._run(trial)
+        checkpoint = getattr(trial, "checkpoint", None)
+        if checkpoint is not None and checkpoint.path:
+            path = pathlib.Path(checkpoint.path) / "trial.pt"
+            if path.exists():
+                self.tracker.log_artifact(run_id, path, "checkpoint")
+        self.tracker.finish(run_id, "FINISHED")
+
+    def on_trial_error(self, iteration: int, trials: list[Any], trial: Any,
+                       **info: Any) -> None:
+        self.pending.pop(safex_trial_id(trial), None)
+        run_id = self._run(trial)
+        message = _error_text(trial)
+        self.tracker.set_tags(run_id, {"safex.error": message.strip().splitlines()[-1][:5000]
+                                       if message.strip() else "unknown error"})
+        self.tracker.log_text(run_id, message, "error.txt")
+        self.tracker.finish(run_id, "FAILED")
+
+
+def _error_text(trial: Any) -> str:
+    for attr in ("error_file", "local_error_file"):
+        path = getattr(trial, attr, None)
+        if path and pathlib.Path(path).exists():
+            return pathlib.Path(path).read_text(errors="replace")
+    return str(getattr(trial, "error_msg", "") or "")
+
+
+class ProgressCallback(tune.Callback):
+    """A live status line: trials done/running/failed/pending, env steps, steps/s, ETA."""
+
+    def __init__(self, total_steps: int, write: Callable[[str], None] | None = None,
+                 every_s: float = 2.0) -> None:
+        self.total_steps = total_steps
+        self.write = write or (lambda line: print(line, file=sys.stderr, flush=True))
+        self.every_s = every_s
+        self.steps: dict[str, float] = {}
+        self.start = time.monotonic()
+        self.start_steps: float | None = None
+        self._last = 0.0
+
+    def _line(self, trials: list[Any]) -> str:
+        status: dict[str, int] = defaultdict(int)
+        for t in trials:
+            status[t.status] += 1
+        done = sum(self.steps.values())
+        if self.start_steps is None:
+            self.start_steps = done
+        elapsed = time.monotonic() - self.start
+        rate = (done - self.start_steps) / elapsed if elapsed > 0 else 0.0
+        left = max(0.0, self.total_steps - done)
+        eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
+        return (f"[safex] trials: {status['TERMINATED']} done, {status['RUNNING']} running, "
+                f"{status['ERROR']} failed, {status['PENDING'] + status['PAUSED']} pending | "
+                f"env steps {int(done):,}/{self.total_steps:,} | {rate:,.0f} steps/s | "
+                f"ETA {eta}")
+
+    def on_trial_result(self, iteration: int, trials: list[Any], trial: Any,
+                        result: dict[str, Any], **info: Any) -> None:
+        self.steps[safex_trial_id(trial)] = float(result.get("time/env_steps", 0.0))
+        now = time.monotonic()
+        if now - self._last >= self.every_s:
+            self._last = now
+            self.write(self._line(trials))
+
+    def on_trial_complete(self, iteration: int, trials: list[Any], trial: Any,
+                          **info: Any) -> None:
+        self.write(f"[safex] finished {safex_trial_id(trial)}")
+        self.write(self._line(trials))
+
+    def on_trial_error(self, iteration: int, trials: list[Any], trial: Any, **info: Any) -> None:
+        self.write(f"[safex] FAILED {safex_trial_id(trial)}: {_error_text(trial).strip()[-300:]}")
+
+    def on_experiment_end(self, trials: list[Any], **info: Any) -> None:
+        self.write(self._line(trials))

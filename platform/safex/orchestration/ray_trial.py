@@ -1,0 +1,165 @@
+"""One trial on Ray: a learner actor and rollout-worker actors, driven epoch by epoch.
+
+`RayTrialRunner` has the interface of the in-process `TrialRunner` (same epochs, same
+metrics, same checkpoints) with the work done by actors: weights go out once per epoch as
+one object-store reference, trajectories come back as numpy arrays and are handed to the
+learner by reference. A worker that dies mid-epoch is restarted by Ray and restored to its
+state at the start of the epoch, then asked again: the epoch is neither lost nor counted
+twice, and its data are the same as without the crash.
+
+`trial_trainable` is the Ray Tune function trainable that runs one such trial inside the
+placement group Tune reserved for it.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import tempfile
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import ray
+from ray import tune
+from ray.exceptions import ActorDiedError, ActorUnavailableError, RayActorError
+from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
+
+from safex.algorithms import registry
+from safex.core.checkpoint import load_checkpoint, save_checkpoint
+from safex.envs.suite import act_dim, get_spec, obs_dim
+from safex.learners.actor import LearnerActor
+from safex.orchestration.trial import TrialSpec, epoch_metrics
+from safex.workers.actor import RolloutWorkerActor
+
+WORKER_RETRIES = 3
+CHECKPOINT_FILE = "trial.pt"
+_ACTOR_ERRORS = (RayActorError, ActorDiedError, ActorUnavailableError)
+
+
+class RayTrialRunner:
+    """Actors for one TrialSpec; `run_epoch` samples, updates and broadcasts."""
+
+    def __init__(self, spec: TrialSpec, learner_cpus: float = 1.0, worker_cpus: float = 1.0,
+                 placement_group: Any = None) -> None:
+        self.spec = spec
+        config = registry.make_config(spec.algo, spec.config)
+        config.check_batch(spec.steps_per_epoch)
+        env = get_spec(spec.env)
+
+        def placed(bundle: int) -> dict[str, Any]:
+            if placement_group is None:
+                return {}
+            return {"scheduling_strategy": PlacementGroupSchedulingStrategy(
+                placement_group, placement_group_bundle_index=bundle)}
+
+        self.learner = LearnerActor.options(num_cpus=learner_cpus, **placed(1)).remote(
+            spec.algo, obs_dim(env), act_dim(env), spec.seed, config=spec.config,
+            batch_size=spec.steps_per_epoch)
+        self.workers = [
+            RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(2 + i)).remote(
+                spec.env, spec.envs_per_worker, spec.seed, worker_id=i,
+                hidden_sizes=tuple(config.hidden_sizes), activation=config.activation)
+            for i in range(spec.num_workers)
+        ]
+        self.epoch = 0
+        self.totals = {"steps": 0.0, "cost": 0.0}
+        self.history: list[dict[str, float]] = []
+        self.worker_restarts = 0
+        self._weights = self.learner.get_weights.remote()
+        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+
+    @property
+    def done(self) -> bool:
+        return self.epoch >= self.spec.epochs
+
+    def _sample(self) -> list[Any]:
+        """Trajectories of all workers; a dead worker is restored and asked again."""
+        starts = ray.get([w.get_state.remote() for w in self.workers])
+        refs = [w.sample.remote(self.spec.steps_per_worker) for w in self.workers]
+        trajectories = []
+        for i, ref in enumerate(refs):
+            for attempt in range(WORKER_RETRIES + 1):
+                try:
+                    trajectories.append(ray.get(ref))
+                    break
+                except _ACTOR_ERRORS:
+                    if attempt == WORKER_RETRIES:
+                        raise
+                    self.worker_restarts += 1
+                    worker = self.workers[i]
+                    # Ray restarts the actor; put it back where this epoch started.
+                    ray.get([worker.set_state.remote(starts[i]),
+                             worker.set_weights.remote(self._weights)])
+                    ref = worker.sample.remote(self.spec.steps_per_worker)
+        return trajectories
+
+    def run_epoch(self) -> dict[str, float]:
+        start = time.perf_counter()
+        trajectories = self._sample()
+        sampled = time.perf_counter()
+        stats = ray.get(self.learner.update.remote(trajectories))
+        self._weights = self.learner.get_weights.remote()
+        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+        updated = time.perf_counter()
+        metrics = epoch_metrics(trajectories, stats, self.totals, sampled - start,
+                                updated - sampled)
+        metrics["epoch"] = float(stats.epoch)
+        metrics["perf/worker_restarts"] = float(self.worker_restarts)
+        self.history.append(metrics)
+        self.epoch += 1
+        return metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "spec": self.spec.as_dict(),
+            "learner": ray.get(self.learner.state_dict.remote()),
+            "workers": ray.get([w.get_state.remote() for w in self.workers]),
+            "totals": dict(self.totals),
+            "history": list(self.history),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        if dict(state["spec"]) != self.spec.as_dict():
+            raise ValueError("checkpoint was written for a different trial spec")
+        ray.get(self.learner.load_state_dict.remote(state["learner"]))
+        ray.get([w.set_state.remote(s)
+                 for w, s in zip(self.workers, state["workers"], strict=True)])
+        self.totals = {k: float(v) for k, v in state["totals"].items()}
+        self.history = [dict(h) for h in state["history"]]
+        self.epoch = len(self.history)
+        self._weights = self.learner.get_weights.remote()
+        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+
+    def shutdown(self) -> None:
+        for actor in (*self.workers, self.learner):
+            ray.kill(actor)
+
+
+def trial_trainable(config: dict[str, Any]) -> None:
+    """Ray Tune function trainable: one safex trial per Tune trial.
+
+    `config` carries the trial spec, the per-actor CPUs and the checkpoint interval. Every
+    report with a checkpoint is a point the trial can resume from; the driver-side MLflow
+    writer logs metrics only up to such points, so a resumed trial never logs an epoch twice.
+    """
+    spec = TrialSpec(**config["plan"]["trial"])
+    runner = RayTrialRunner(spec, learner_cpus=config["learner_cpus"],
+                            worker_cpus=config["worker_cpus"],
+                            placement_group=ray.util.get_current_placement_group())
+    checkpoint = tune.get_checkpoint()
+    if checkpoint is not None:
+        with checkpoint.as_directory() as directory:
+            runner.load_state_dict(load_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE))
+    every = int(config["checkpoint_every"])
+    try:
+        while not runner.done:
+            metrics = runner.run_epoch()
+            if runner.done or runner.epoch % every == 0:
+                with tempfile.TemporaryDirectory() as directory:
+                    save_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE,
+                                    runner.state_dict())
+                    tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(directory))
+            else:
+                tune.report(metrics)
+    finally:
+        runner.shutdown()

@@ -1,0 +1,130 @@
+"""Worker + learner + in-process loop on the real environments (small budgets)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from safex.core.checkpoint import load_checkpoint, save_checkpoint
+from safex.learners.learner import Learner, mean_episode_cost
+from safex.orchestration.trial import METRIC_NAMES, TrialRunner, TrialSpec
+from safex.workers.rollout import RolloutWorker
+
+SMALL = {"hidden_sizes": (32, 32)}
+
+
+def _params(runner: TrialRunner) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in runner.learner.models.parameters()]
+
+
+def test_worker_trajectory_is_time_major_and_marks_truncations() -> None:
+    worker = RolloutWorker("PointGoal1", num_envs=2, seed=0, hidden_sizes=(16,))
+    traj = worker.sample(2400)  # 1200 steps per env: one truncation each
+    assert traj.obs.shape == (1200, 2, 60) and traj.actions.shape == (1200, 2, 2)
+    for name in ("logp", "rewards", "costs", "terminated", "truncated", "values_r", "values_c"):
+        assert getattr(traj, name).shape == (1200, 2), name
+    rows, cols = np.nonzero(traj.truncated)
+    assert list(rows) == [999, 999] and list(cols) == [0, 1]
+    np.testing.assert_array_equal(traj.final_index, rows * 2 + cols)
+    assert traj.final_obs.shape == (2, 60)
+    # The obs after the truncation is a fresh episode, not the final one.
+    assert not np.allclose(traj.obs[1000, 0], traj.final_obs[0])
+    assert [ep.length for ep in traj.episodes] == [1000, 1000]
+    np.testing.assert_allclose([ep.ret for ep in traj.episodes],
+                               traj.rewards[:1000].sum(axis=0), rtol=1e-5)
+    np.testing.assert_allclose([ep.cost for ep in traj.episodes], traj.costs[:1000].sum(axis=0))
+    with pytest.raises(ValueError, match="multiple of num_envs"):
+        worker.sample(1001)
+
+
+def test_learner_bootstraps_truncation_from_final_obs() -> None:
+    worker = RolloutWorker("PointGoal0", num_envs=1, seed=1, hidden_sizes=(16,))
+    traj = worker.sample(1500)
+    learner = Learner("ppo", 28, 2, seed=0, config={"hidden_sizes": (16,)})
+    batch = learner.build_batch([traj])
+    gamma = learner.config.gamma
+    with torch.no_grad():
+        v_final = learner.models.reward_critic(learner._normalize(traj.final_obs)).item()
+        v_999 = learner.models.reward_critic(learner._normalize(traj.obs[999, 0][None])).item()
+    delta = traj.rewards[999, 0] + gamma * v_final - v_999
+    # At the truncation row the GAE recursion restarts: A = delta exactly.
+    assert batch.adv_r[999].item() == pytest.approx(delta, rel=1e-5, abs=1e-6)
+
+
+def test_arrival_order_does_not_change_the_update() -> None:
+    workers = [RolloutWorker("PointGoal1", 2, seed=3, worker_id=i, hidden_sizes=(16,))
+               for i in range(2)]
+    chunks = [w.sample(400) for w in workers]
+    results = []
+    for order in (chunks, chunks[::-1]):
+        learner = Learner("ppo_lagrangian", 60, 2, seed=0, config={"hidden_sizes": (16,)})
+        learner.update(order)
+        results.append([p.detach().clone() for p in learner.models.parameters()])
+    for a, b in zip(*results, strict=True):
+        assert torch.equal(a, b)
+
+
+def test_mean_episode_cost_falls_back_to_cost_rate() -> None:
+    worker = RolloutWorker("PointButton1", 2, seed=0, hidden_sizes=(16,))
+    traj = worker.sample(200)  # no episode finishes
+    assert not traj.episodes
+    assert mean_episode_cost([traj]) == pytest.approx(traj.costs.mean() * 1000)
+
+
+def _spec(**kw: object) -> TrialSpec:
+    base = {"algo": "ppo_lagrangian", "env": "PointGoal1", "seed": 4, "total_steps": 3000,
+            "steps_per_epoch": 1000, "envs_per_worker": 2, "config": SMALL}
+    base.update(kw)
+    return TrialSpec(**base)  # type: ignore[arg-type]
+
+
+def test_same_seed_gives_identical_parameters_and_metrics() -> None:
+    a, b = TrialRunner(_spec()), TrialRunner(_spec())
+    for _ in range(2):
+        ma, mb = a.run_epoch(), b.run_epoch()
+        assert ma.keys() == mb.keys()
+        assert all(ma[k] == mb[k] or (np.isnan(ma[k]) and np.isnan(mb[k]))
+                   for k in ma if not k.startswith("perf/"))
+    for x, y in zip(_params(a), _params(b), strict=True):
+        assert torch.equal(x, y)
+    c = TrialRunner(_spec(seed=5))
+    c.run_epoch()
+    assert not all(torch.equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))
+
+
+@pytest.mark.parametrize("algo", ["ppo_lagrangian", "pid_lagrangian", "cpo"])
+def test_save_load_continue_is_bit_identical(algo: str, tmp_path) -> None:
+    spec = _spec(algo=algo, env="PointButton1")
+    straight = TrialRunner(spec)
+    for _ in range(3):
+        straight.run_epoch()
+    interrupted = TrialRunner(spec)
+    for _ in range(2):
+        interrupted.run_epoch()
+    save_checkpoint(tmp_path / "ckpt.pt", interrupted.state_dict())
+    del interrupted
+    resumed = TrialRunner(spec)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "ckpt.pt"))
+    last = resumed.run_epoch()
+    for x, y in zip(_params(straight), _params(resumed), strict=True):
+        assert torch.equal(x, y)
+    expected = straight.history[-1]
+    assert {k: v for k, v in last.items() if not k.startswith("perf/")} == pytest.approx(
+        {k: v for k, v in expected.items() if not k.startswith("perf/")}, nan_ok=True)
+
+
+def test_metric_catalogue_is_complete() -> None:
+    runner = TrialRunner(_spec(total_steps=1000))
+    metrics = runner.run_epoch()
+    assert set(METRIC_NAMES) <= set(metrics)
+    assert runner.done
+
+
+def test_bad_trial_specs_fail_before_any_work() -> None:
+    with pytest.raises(ValueError, match="divisible by num_workers x envs_per_worker"):
+        TrialSpec(algo="ppo", env="PointGoal1", steps_per_epoch=1001, envs_per_worker=2)
+    with pytest.raises(ValueError, match="unknown environment"):
+        TrialSpec(algo="ppo", env="PointGoal9")
+    with pytest.raises(ValueError, match="total_steps must be a positive"):
+        TrialSpec(algo="ppo", env="PointGoal1", total_steps=0)

@@ -1,0 +1,281 @@
+"""Algorithms on tiny synthetic batches: exact numerics, controls, trust regions, state."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from safex.algorithms import algorithm_class, make_config
+from safex.algorithms.base import Batch, NonFiniteLossError, normalize_advantages
+from safex.algorithms.cpo import CPO_CASE_CODES
+from safex.algorithms.policy_steps import PPOPolicyStep, ppo_clip_loss, surrogate
+from safex.models import ActorCritic, build_models
+
+OBS, ACT, N = 4, 2, 256
+TINY = {"hidden_sizes": (16, 16), "pi_minibatches": 4, "vf_minibatches": 4,
+        "pi_epochs": 3, "vf_epochs": 2}
+TINY_TR = {"hidden_sizes": (16, 16), "vf_minibatches": 4, "vf_epochs": 2}
+PPO_KEYS = ("ppo", "ppo_penalty", "ppo_lagrangian", "pid_lagrangian")
+
+
+def cfg(key: str, **overrides):
+    base = TINY if key in PPO_KEYS else TINY_TR
+    return make_config(key, {**base, **overrides})
+
+
+def models_for(config, seed: int = 0) -> ActorCritic:
+    torch.manual_seed(seed)
+    return build_models(OBS, ACT, config)
+
+
+def make_batch(models: ActorCritic, seed: int = 1, mean_ep_cost: float = 40.0) -> Batch:
+    """Actions sampled from the current actor; advantages tied to the actions so the
+    reward and cost surrogates have clear, different gradients."""
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(N, OBS, generator=g)
+    with torch.no_grad():
+        dist = models.actor.distribution(obs)
+        act = dist.mean + dist.stddev * torch.randn(N, ACT, generator=g)
+        logp = dist.log_prob(act).sum(-1)
+    adv_r = act[:, 0] + 0.3 * torch.randn(N, generator=g)
+    adv_c = 5.0 * act[:, 1] + 0.5 * obs[:, 0] + torch.randn(N, generator=g)
+    ret_r, ret_c = torch.randn(N, generator=g), torch.rand(N, generator=g) * 10
+    values = torch.zeros(N)
+    return Batch(obs, act, logp, adv_r, adv_c, ret_r, ret_c, values, values, mean_ep_cost)
+
+
+def params(models: ActorCritic) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in models.parameters()]
+
+
+def same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+# ---- models -------------------------------------------------------------------------
+
+
+def test_models_shapes_and_seeded_construction():
+    c = cfg("ppo")
+    m1, m2 = models_for(c, 7), models_for(c, 7)
+    assert same(params(m1), params(m2))
+    obs, act = torch.randn(5, OBS), torch.randn(5, ACT)
+    assert m1.actor.log_prob(obs, act).shape == (5,)
+    assert m1.actor(obs).shape == (5, ACT)
+    assert m1.reward_critic(obs).shape == (5,) and m1.cost_critic(obs).shape == (5,)
+    assert torch.allclose(m1.actor.log_std, torch.full((ACT,), -0.5))
+
+
+# ---- PPO ----------------------------------------------------------------------------
+
+
+def test_ppo_clip_loss_matches_hand_computation():
+    ratio = torch.tensor([1.5, 0.5, 1.1, 0.9, 0.5])
+    adv = torch.tensor([1.0, 1.0, -1.0, -1.0, -1.0])
+    # min(ρA, clip(ρ)A): 1.2, 0.5, -1.1, -0.9, -0.8
+    loss, clip_frac = ppo_clip_loss(ratio.log(), torch.zeros(5), adv, 0.2)
+    assert loss.item() == pytest.approx(-(1.2 + 0.5 - 1.1 - 0.9 - 0.8) / 5, abs=1e-6)
+    assert clip_frac.item() == pytest.approx(3 / 5)
+
+
+def test_ppo_early_stops_on_kl():
+    c = cfg("ppo", pi_lr=1.0, pi_epochs=10, target_kl=0.01)
+    m = models_for(c)
+    stats = algorithm_class("ppo")(c, m, seed=0).update(make_batch(m))
+    assert stats["early_stopped"] == 1.0
+    assert stats["early_stop_kl"] > 1.5 * 0.01
+    assert stats["pi_epochs_run"] < 10
+    c2 = cfg("ppo", pi_lr=1e-5, pi_epochs=10, target_kl=None)
+    m2 = models_for(c2)
+    assert algorithm_class("ppo")(c2, m2, seed=0).update(make_batch(m2))["pi_epochs_run"] == 10
+
+
+def test_ppo_reports_required_stats():
+    c = cfg("ppo")
+    m = models_for(c)
+    stats = algorithm_class("ppo")(c, m, seed=0).update(make_batch(m))
+    for key in ("loss_pi", "loss_v_r", "loss_v_c", "kl", "entropy", "clip_frac", "lagrange"):
+        assert math.isfinite(stats[key]), key
+    assert stats["lagrange"] == 0.0
+
+
+# ---- Lagrangian / PID -------------------------------------------------------------------
+
+
+def test_lagrangian_raises_lambda_and_uses_combined_advantage():
+    c = cfg("ppo_lagrangian", cost_limit=25.0, lagrangian_lr=0.01)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=125.0)
+    algo = algorithm_class("ppo_lagrangian")(c, m, seed=3)
+    stats = algo.update(batch)
+    assert stats["lagrange"] == pytest.approx(1.0)  # updated before the step: 0 + 0.01·100
+
+    ref = models_for(c)
+    adv_r, adv_c = normalize_advantages(batch)
+    PPOPolicyStep(ref.actor, c).step(batch.obs, batch.actions, batch.logp_old,
+                                     (adv_r - 1.0 * adv_c) / 2.0,
+                                     torch.Generator().manual_seed(3))
+    assert same(params(m.actor), params(ref.actor))
+    assert algo.update(make_batch(m, 2, mean_ep_cost=125.0))["lagrange"] > stats["lagrange"]
+
+
+def test_trpo_lagrangian_lambda_update():
+    c = cfg("trpo_lagrangian", cost_limit=25.0, lagrangian_lr=0.02)
+    m = models_for(c)
+    algo = algorithm_class("trpo_lagrangian")(c, m, seed=0)
+    assert algo.update(make_batch(m, mean_ep_cost=75.0))["lagrange"] == pytest.approx(1.0)
+    assert algo.update(make_batch(m, mean_ep_cost=0.0))["lagrange"] == pytest.approx(0.5)
+
+
+def test_nan_cost_holds_lambda():
+    c = cfg("ppo_lagrangian", lambda_init=0.3)
+    m = models_for(c)
+    stats = algorithm_class("ppo_lagrangian")(c, m, seed=0).update(
+        make_batch(m, mean_ep_cost=math.nan))
+    assert stats["lagrange"] == 0.3 and stats["lambda_updated"] == 0.0
+
+
+def test_pid_with_zero_kp_kd_matches_lagrangian_lambdas():
+    costs = [125.0, 80.0, 10.0, 0.0, 60.0]
+    lag_cfg = cfg("ppo_lagrangian", lagrangian_lr=0.05, pi_epochs=1, vf_epochs=1)
+    pid_cfg = cfg("pid_lagrangian", kp=0.0, kd=0.0, ki=0.05, pi_epochs=1, vf_epochs=1)
+    lams = {}
+    for key, c in (("ppo_lagrangian", lag_cfg), ("pid_lagrangian", pid_cfg)):
+        m = models_for(c)
+        algo = algorithm_class(key)(c, m, seed=0)
+        lams[key] = [algo.update(make_batch(m, i, j))["lagrange"] for i, j in enumerate(costs)]
+    assert lams["pid_lagrangian"] == lams["ppo_lagrangian"]
+    assert lams["ppo_lagrangian"][0] == pytest.approx(5.0)
+
+
+def _grad_norm(actor, batch, adv):
+    actor.zero_grad()
+    surrogate(actor, batch.obs, batch.actions, batch.logp_old, adv).backward()
+    return math.sqrt(sum(float(p.grad.pow(2).sum()) for p in actor.parameters()))
+
+
+def test_beta_grad_is_ratio_of_surrogate_gradient_norms():
+    c = cfg("pid_lagrangian", use_beta_grad=True, beta_ema=0.9)
+    m = models_for(c)
+    batch = make_batch(m)
+    adv_r, adv_c = normalize_advantages(batch)
+    probe = copy.deepcopy(m.actor)
+    expected = _grad_norm(probe, batch, adv_r) / _grad_norm(probe, batch, adv_c)
+    algo = algorithm_class("pid_lagrangian")(c, m, seed=0)
+    s1 = algo.update(batch)
+    assert s1["beta_grad"] == pytest.approx(expected, rel=1e-5)
+    assert s1["beta"] == s1["beta_grad"]  # EMA seeded with the first ratio
+    s2 = algo.update(make_batch(m, 2))
+    assert s2["beta"] == pytest.approx(0.9 * s1["beta"] + 0.1 * s2["beta_grad"])
+
+
+# ---- TRPO / CPO ---------------------------------------------------------------------------
+
+
+def test_trpo_step_respects_kl_and_improves_surrogate():
+    c = cfg("trpo", max_kl=0.01)
+    m = models_for(c)
+    batch = make_batch(m)
+    adv_r, _ = normalize_advantages(batch)
+    with torch.no_grad():
+        before = float(surrogate(m.actor, batch.obs, batch.actions, batch.logp_old, adv_r))
+    stats = algorithm_class("trpo")(c, m, seed=0).update(batch)
+    with torch.no_grad():
+        after = float(surrogate(m.actor, batch.obs, batch.actions, batch.logp_old, adv_r))
+    assert stats["line_search_frac"] > 0.0
+    assert 0.0 < stats["kl"] <= 0.01 * (1 + 1e-4)
+    assert after > before and stats["surr_improve"] == pytest.approx(after - before, abs=1e-6)
+
+
+def test_cpo_recovers_when_constraint_violated():
+    c = cfg("cpo", cost_limit=25.0)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=1e5)
+    _, adv_c = normalize_advantages(batch)
+    with torch.no_grad():
+        before = float(surrogate(m.actor, batch.obs, batch.actions, batch.logp_old, adv_c))
+    stats = algorithm_class("cpo")(c, m, seed=0).update(batch)
+    with torch.no_grad():
+        after = float(surrogate(m.actor, batch.obs, batch.actions, batch.logp_old, adv_c))
+    assert stats["cpo_case"] == CPO_CASE_CODES["infeasible_recovery"]
+    assert stats["line_search_frac"] > 0.0 and stats["kl"] <= c.max_kl * (1 + 1e-4)
+    assert stats["surr_cost_change"] < 0.0 and after < before
+
+
+def test_cpo_active_constraint_keeps_linearised_cost_within_slack():
+    c = cfg("cpo", cost_limit=25.0, episode_length=100)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=24.0)  # c = −0.01 per step
+    batch = dataclasses.replace(batch, adv_c=batch.adv_r + 0.3 * batch.adv_c)  # reward ~ cost
+    stats = algorithm_class("cpo")(c, m, seed=0).update(batch)
+    assert stats["cpo_case"] == CPO_CASE_CODES["active"] and stats["cpo_nu"] > 0.0
+    assert stats["expected_cost_change"] == pytest.approx(0.01, rel=1e-2)  # on the plane
+    assert stats["line_search_frac"] > 0.0
+    assert stats["surr_cost_change"] <= 0.01 and stats["surr_reward_change"] >= 0.0
+
+
+def test_cpo_with_slack_behaves_like_trpo():
+    c = cfg("cpo", cost_limit=1e6)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=0.0)
+    stats = algorithm_class("cpo")(c, m, seed=0).update(batch)
+    assert stats["cpo_case"] == CPO_CASE_CODES["inactive"] and stats["cpo_nu"] == 0.0
+    assert stats["line_search_frac"] > 0.0
+    t_cfg = cfg("trpo")
+    t_models = models_for(t_cfg)
+    algorithm_class("trpo")(t_cfg, t_models, seed=0).update(batch)
+    for a, b in zip(params(m.actor), params(t_models.actor), strict=True):
+        assert torch.allclose(a, b, atol=1e-6)
+
+
+# ---- determinism, checkpoints, non-finite guard --------------------------------------------
+
+ALL = ("ppo", "ppo_penalty", "trpo", "ppo_lagrangian", "trpo_lagrangian", "pid_lagrangian",
+       "cpo")
+EXTRA = {"pid_lagrangian": {"use_beta_grad": True, "kp": 0.5}}
+
+
+def _run(key: str, updates: int, models=None, algo=None):
+    c = cfg(key, **EXTRA.get(key, {}))
+    models = models or models_for(c)
+    algo = algo or algorithm_class(key)(c, models, seed=11)
+    for i in range(updates):
+        algo.update(make_batch(models, 100 + i, mean_ep_cost=60.0 - 15 * i))
+    return models, algo
+
+
+@pytest.mark.parametrize("key", ALL)
+def test_same_seed_same_parameters(key):
+    assert same(params(_run(key, 3)[0]), params(_run(key, 3)[0]))
+
+
+@pytest.mark.parametrize("key", ["ppo_lagrangian", "pid_lagrangian", "trpo_lagrangian", "cpo"])
+def test_state_dict_round_trip_continues_bit_identically(key):
+    full, _ = _run(key, 3)
+    models, algo = _run(key, 2)
+    snap_models = copy.deepcopy(models.state_dict())
+    snap_algo = copy.deepcopy(algo.state_dict())
+    c = cfg(key, **EXTRA.get(key, {}))
+    fresh_models = models_for(c, seed=99)
+    fresh_models.load_state_dict(snap_models)
+    fresh = algorithm_class(key)(c, fresh_models, seed=0)  # seed overwritten by the state
+    fresh.load_state_dict(snap_algo)
+    fresh.update(make_batch(fresh_models, 102, mean_ep_cost=60.0 - 30))
+    assert same(params(fresh_models), params(full))
+
+
+@pytest.mark.parametrize("key", ["ppo", "ppo_lagrangian", "trpo", "cpo"])
+def test_nan_advantage_raises_non_finite_with_stats(key):
+    c = cfg(key)
+    m = models_for(c)
+    batch = make_batch(m)
+    batch.adv_r[3] = math.nan
+    before = params(m)
+    with pytest.raises(NonFiniteLossError) as err:
+        algorithm_class(key)(c, m, seed=0).update(batch)
+    assert err.value.stats and any(math.isnan(v) for v in err.value.stats.values())
+    assert same(params(m), before)  # raised before any optimiser step

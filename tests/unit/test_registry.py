@@ -1,0 +1,112 @@
+"""Algorithm registry and configs: lazy import, strict keys, clean validation errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from safex.algorithms import (
+    ConfigError,
+    DuplicateAlgorithmError,
+    UnknownAlgorithmError,
+    available,
+    config_class,
+    get_entry,
+    make_config,
+    register,
+)
+from safex.algorithms.registry import AlgorithmRegistry
+
+BUILTINS = ["cpo", "pid_lagrangian", "ppo", "ppo_lagrangian", "ppo_penalty", "trpo",
+            "trpo_lagrangian"]
+
+
+def test_importing_registry_does_not_import_torch():
+    code = ("import sys, safex.algorithms, safex.algorithms.registry; "
+            "print(sorted(m for m in ('torch', 'pydantic') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_builtins_registered_and_resolvable():
+    assert available() == BUILTINS
+    for key in BUILTINS:
+        entry = get_entry(key)
+        assert entry.summary and ":" in entry.config and ":" in entry.algorithm
+        assert config_class(key)().model_config["frozen"]
+
+
+def test_duplicate_key_refused():
+    with pytest.raises(DuplicateAlgorithmError, match="ppo"):
+        register("ppo", config="m:C", algorithm="m:A", summary="dup")
+
+
+def test_user_registration_on_own_registry():
+    reg = AlgorithmRegistry()
+    reg.register("mine", config="safex.algorithms.config:PPOConfig",
+                 algorithm="safex.algorithms.ppo:PPO", summary="my PPO")
+    assert reg.available() == ["mine"]
+    assert reg.make_config("mine", {"pi_lr": 1e-3}).pi_lr == 1e-3
+    with pytest.raises(DuplicateAlgorithmError):
+        reg.register("mine", config="a:B", algorithm="a:B", summary="")
+    with pytest.raises(ValueError, match="must match"):
+        reg.register("Bad-Key", config="a:B", algorithm="a:B", summary="")
+    with pytest.raises(ValueError, match="module:ClassName"):
+        reg.register("ok", config="no_colon", algorithm="a:B", summary="")
+
+
+def test_unknown_key_lists_registered_keys():
+    with pytest.raises(UnknownAlgorithmError) as err:
+        make_config("ppo_lagrange", {})
+    for key in BUILTINS:
+        assert key in str(err.value)
+
+
+def test_unknown_field_names_field_and_algorithm():
+    with pytest.raises(ConfigError) as err:
+        make_config("ppo_lagrangian", {"pi_lrr": 1e-3})
+    msg = str(err.value)
+    assert "pi_lrr" in msg and "ppo_lagrangian" in msg and "pi_lr" in msg
+
+
+def test_ill_typed_field_names_field_and_type():
+    with pytest.raises(ConfigError) as err:
+        make_config("trpo", {"cg_iters": "ten"})
+    msg = str(err.value)
+    assert "cg_iters" in msg and "int" in msg and "trpo" in msg
+
+
+@pytest.mark.parametrize(("key", "field", "value"), [
+    ("ppo_lagrangian", "cost_limit", -1.0),
+    ("cpo", "cost_limit", -0.5),
+    ("ppo", "pi_lr", 0.0),
+    ("trpo", "vf_lr", -1e-3),
+    ("ppo_lagrangian", "lagrangian_lr", 0.0),
+])
+def test_bad_values_rejected(key, field, value):
+    with pytest.raises(ConfigError, match=field):
+        make_config(key, {field: value})
+
+
+def test_check_batch_requires_dividing_minibatches():
+    cfg = make_config("ppo", {"pi_minibatches": 6, "vf_minibatches": 10})
+    cfg.check_batch(30_000)
+    with pytest.raises(ConfigError, match="pi_minibatches=6 does not divide"):
+        cfg.check_batch(31_000)
+    with pytest.raises(ConfigError, match="vf_minibatches"):
+        make_config("cpo", {"vf_minibatches": 7}).check_batch(30_000)
+
+
+def test_configs_are_frozen():
+    cfg = make_config("ppo", {})
+    with pytest.raises(ValueError):
+        cfg.pi_lr = 1.0
+
+
+def test_every_field_documented():
+    for key in BUILTINS:
+        for name, info in config_class(key).model_fields.items():
+            assert info.description and len(info.description) > 10, (key, name)
