@@ -22,7 +22,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 demo: $(STAMP)
-	$(BIN)/safex demo
+	$(BIN)/safex submit experiments/quickstart.yaml
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py

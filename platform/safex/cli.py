@@ -83,9 +83,10 @@ def _cmd_explain(args: argparse.Namespace) -> int:
     cls = registry.config_class(args.algo)
     print(f"{args.algo}: {entry.summary}\n")
     for name, info in cls.model_fields.items():
-        annotation = getattr(info.annotation, "__name__", None) or str(info.annotation)
-        annotation = annotation.replace("typing.", "")
-        print(f"  {name}: {annotation} = {info.default!r}")
+        annotation = info.annotation
+        shown = (annotation.__name__ if isinstance(annotation, type)
+                 else str(annotation).replace("typing.", ""))
+        print(f"  {name}: {shown} = {info.default!r}")
         for line in (info.description or "(no description)").splitlines():
             print(f"      {line}")
     return 0
@@ -123,6 +124,16 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     print(plan_summary(spec, max_rows=20), flush=True)
     result = run_sweep(args.file, resume=resume, storage=args.storage, num_cpus=args.num_cpus,
                        dashboard=args.dashboard)
+    from safex.eval.tracking import MlflowTracker
+
+    tracker = MlflowTracker(spec.tracking.uri, spec.experiment)
+    rows = [(r["trial"], r["status"], str(r["epochs"]), f"{r['ep_ret']:.2f}",
+             f"{r['ep_cost']:.1f}", f"{r['cost_rate']:.4f}")
+            for r in tracker.trial_summaries(result.parent_run_id)]
+    print("\nresults (return and cost: mean of the last five epochs' training episodes)")
+    _print_table(("trial", "status", "epochs", "return", "cost", "cost rate"), rows)
+    print(f"MLflow: experiment {spec.experiment!r} at {tracker.display_uri} "
+          "(browse with `safex ui`)")
     print(f"sweep {spec.name}: {len(result.finished)} trials finished, "
           f"{len(result.failed)} failed; submission {result.submission_id} "
           f"({result.directory})")
@@ -263,7 +274,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return handler(args)
-    except (ValueError, KeyError, FileNotFoundError) as exc:
+    except BrokenPipeError:  # output piped into `head` and friends
+        sys.stderr.close()
+        return 0
+    except (ValueError, LookupError, OSError) as exc:
+        # Our errors name the file / key / allowed values; no traceback needed.
         print(f"safex {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -119,3 +119,32 @@ class MlflowTracker:
 
     def finish(self, run_id: str, status: str = "FINISHED") -> None:
         self.client.set_terminated(run_id, status=status)
+
+    # ------------------------------------------------------------------ reading back
+    def child_runs(self, parent_run_id: str) -> list[Any]:
+        return self.client.search_runs(
+            [self.experiment_id], filter_string=f"tags.`mlflow.parentRunId` = '{parent_run_id}'",
+            max_results=10_000, order_by=["attributes.start_time ASC"])
+
+    def metric_series(self, run_id: str, key: str) -> list[tuple[int, float]]:
+        """(step, value) pairs of one metric, sorted by step."""
+        return sorted((m.step, m.value) for m in self.client.get_metric_history(run_id, key))
+
+    def trial_summaries(self, parent_run_id: str, last_epochs: int = 5) -> list[dict[str, Any]]:
+        """Per child run: final return and cost (mean of the last epochs) and cost rate."""
+        rows = []
+        for run in self.child_runs(parent_run_id):
+            def tail_mean(key: str, run_id: str = run.info.run_id) -> float:
+                values = [v for _, v in self.metric_series(run_id, key)][-last_epochs:]
+                return sum(values) / len(values) if values else math.nan
+
+            rate = self.metric_series(run.info.run_id, "train/cost_rate")
+            rows.append({
+                "trial": run.info.run_name, "status": run.info.status,
+                "algorithm": run.data.tags.get("algorithm", "?"),
+                "env": run.data.tags.get("env", "?"), "seed": run.data.tags.get("seed", "?"),
+                "ep_ret": tail_mean("train/ep_ret"), "ep_cost": tail_mean("train/ep_cost"),
+                "cost_rate": rate[-1][1] if rate else math.nan,
+                "epochs": len(rate),
+            })
+        return rows

@@ -22,6 +22,7 @@ from typing import Any
 from ray import tune
 
 from safex import __version__
+from safex.algorithms import registry
 from safex.envs.suite import get_spec
 from safex.eval.tracking import MlflowTracker, flatten
 from safex.orchestration.trial import METRIC_NAMES
@@ -47,6 +48,7 @@ class MlflowCallback(tune.Callback):
         self.run_ids: dict[str, str] = {}
         self.last_logged: dict[str, int] = {}
         self.pending: dict[str, list[tuple[int, dict[str, float]]]] = defaultdict(list)
+        self.nodes: dict[str, str] = {}
 
     def _run(self, trial: Any) -> str:
         tid = safex_trial_id(trial)
@@ -62,7 +64,9 @@ class MlflowCallback(tune.Callback):
                     "safex.version": __version__, "git_commit": self.git_commit,
                     "safex.sweep": self.tracker.experiment}
             params = flatten("", {k: v for k, v in spec.items() if k != "config"})
-            params.update(flatten("algo", spec["config"]))
+            # The fully resolved algorithm config, defaults included, not just overrides.
+            resolved = registry.make_config(spec["algo"], spec["config"]).model_dump(mode="json")
+            params.update(flatten("algo", resolved))
             run_id = self.tracker.start_run(tid, tags, params, parent_run_id=self.parent_run_id)
             self.tracker.log_text(run_id, self.resolved_configs.get(tid, ""), "resolved.yaml")
             self.last_logged[tid] = -1
@@ -88,6 +92,11 @@ class MlflowCallback(tune.Callback):
                         result: dict[str, Any], **info: Any) -> None:
         if "epoch" not in result:
             return
+        tid = safex_trial_id(trial)
+        node = result.get("node_id")
+        if node and self.nodes.get(tid) != node:
+            self.nodes[tid] = node
+            self.tracker.set_tags(self._run(trial), {"ray.node_id": str(node)})
         metrics = {k: float(result[k]) for k in LOGGED_KEYS if k in result}
         self.pending[safex_trial_id(trial)].append((int(result["epoch"]), metrics))
 

@@ -28,10 +28,11 @@ from safex.algorithms import registry
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.envs.suite import act_dim, get_spec, obs_dim
 from safex.learners.actor import LearnerActor
-from safex.orchestration.trial import TrialSpec, epoch_metrics
+from safex.orchestration.trial import TrialSpec, check_resumable, epoch_metrics
 from safex.workers.actor import RolloutWorkerActor
 
 WORKER_RETRIES = 3
+RESTART_TIMEOUT_S = 60.0
 CHECKPOINT_FILE = "trial.pt"
 _ACTOR_ERRORS = (RayActorError, ActorDiedError, ActorUnavailableError)
 
@@ -52,11 +53,15 @@ class RayTrialRunner:
             return {"scheduling_strategy": PlacementGroupSchedulingStrategy(
                 placement_group, placement_group_bundle_index=bundle)}
 
-        self.learner = LearnerActor.options(num_cpus=learner_cpus, **placed(1)).remote(
+        # The learner shares bundle 0 with the Tune function that drives this trial: that
+        # function only waits on actors, so the reservation is the learner's.
+        learner_options = ({"num_cpus": 0, **placed(0)} if placement_group is not None
+                           else {"num_cpus": learner_cpus})
+        self.learner = LearnerActor.options(**learner_options).remote(
             spec.algo, obs_dim(env), act_dim(env), spec.seed, config=spec.config,
             batch_size=spec.steps_per_epoch)
         self.workers = [
-            RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(2 + i)).remote(
+            RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(1 + i)).remote(
                 spec.env, spec.envs_per_worker, spec.seed, worker_id=i,
                 hidden_sizes=tuple(config.hidden_sizes), activation=config.activation)
             for i in range(spec.num_workers)
@@ -67,31 +72,58 @@ class RayTrialRunner:
         self.worker_restarts = 0
         self._weights = self.learner.get_weights.remote()
         ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+        self._snapshot()
 
     @property
     def done(self) -> bool:
         return self.epoch >= self.spec.epochs
 
     def _sample(self) -> list[Any]:
-        """Trajectories of all workers; a dead worker is restored and asked again."""
-        starts = ray.get([w.get_state.remote() for w in self.workers])
+        """Trajectories of all workers; a dead worker is restored and asked again.
+
+        A worker that died during the epoch raises an actor error; one that died between
+        epochs comes back from Ray's restart with fresh state, which shows as a chunk with
+        the wrong index or policy version. Both are restored to the snapshot taken at the
+        end of the previous epoch and re-sampled.
+        """
         refs = [w.sample.remote(self.spec.steps_per_worker) for w in self.workers]
         trajectories = []
         for i, ref in enumerate(refs):
             for attempt in range(WORKER_RETRIES + 1):
                 try:
-                    trajectories.append(ray.get(ref))
-                    break
+                    traj = ray.get(ref)
+                    if (traj.chunk_index, traj.policy_version) == (self._chunks[i], self.epoch):
+                        trajectories.append(traj)
+                        break
                 except _ACTOR_ERRORS:
-                    if attempt == WORKER_RETRIES:
-                        raise
-                    self.worker_restarts += 1
-                    worker = self.workers[i]
-                    # Ray restarts the actor; put it back where this epoch started.
-                    ray.get([worker.set_state.remote(starts[i]),
-                             worker.set_weights.remote(self._weights)])
-                    ref = worker.sample.remote(self.spec.steps_per_worker)
+                    pass
+                if attempt == WORKER_RETRIES:
+                    raise RuntimeError(f"rollout worker {i} failed {WORKER_RETRIES + 1} times "
+                                       f"in epoch {self.epoch}")
+                self.worker_restarts += 1
+                self._restore_worker(i)
+                ref = self.workers[i].sample.remote(self.spec.steps_per_worker)
+        self._chunks = [c + 1 for c in self._chunks]
         return trajectories
+
+    def _restore_worker(self, i: int) -> None:
+        """Put worker i back to the last snapshot, waiting (bounded) for Ray's restart."""
+        worker = self.workers[i]
+        deadline = time.monotonic() + RESTART_TIMEOUT_S
+        while True:
+            try:
+                ray.get([worker.set_state.remote(self._snapshots[i]),
+                         worker.set_weights.remote(self._weights)])
+                return
+            except _ACTOR_ERRORS:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+
+    def _snapshot(self) -> None:
+        """Every worker's state now: where a restarted worker resumes next epoch."""
+        self._snapshots = ray.get([w.get_state.remote() for w in self.workers])
+        self._chunks = [int(s["chunk_index"]) for s in self._snapshots]
 
     def run_epoch(self) -> dict[str, float]:
         start = time.perf_counter()
@@ -100,6 +132,7 @@ class RayTrialRunner:
         stats = ray.get(self.learner.update.remote(trajectories))
         self._weights = self.learner.get_weights.remote()
         ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+        self._snapshot()
         updated = time.perf_counter()
         metrics = epoch_metrics(trajectories, stats, self.totals, sampled - start,
                                 updated - sampled)
@@ -119,8 +152,7 @@ class RayTrialRunner:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        if dict(state["spec"]) != self.spec.as_dict():
-            raise ValueError("checkpoint was written for a different trial spec")
+        check_resumable(state["spec"], self.spec)
         ray.get(self.learner.load_state_dict.remote(state["learner"]))
         ray.get([w.set_state.remote(s)
                  for w, s in zip(self.workers, state["workers"], strict=True)])
@@ -129,6 +161,7 @@ class RayTrialRunner:
         self.epoch = len(self.history)
         self._weights = self.learner.get_weights.remote()
         ray.get([w.set_weights.remote(self._weights) for w in self.workers])
+        self._snapshot()
 
     def shutdown(self) -> None:
         for actor in (*self.workers, self.learner):
@@ -151,9 +184,10 @@ def trial_trainable(config: dict[str, Any]) -> None:
         with checkpoint.as_directory() as directory:
             runner.load_state_dict(load_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE))
     every = int(config["checkpoint_every"])
+    node_id = ray.get_runtime_context().get_node_id()
     try:
         while not runner.done:
-            metrics = runner.run_epoch()
+            metrics = {**runner.run_epoch(), "node_id": node_id}
             if runner.done or runner.epoch % every == 0:
                 with tempfile.TemporaryDirectory() as directory:
                     save_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE,

@@ -26,15 +26,13 @@ from ray import tune
 
 from safex import __version__
 from safex.config.sweep import SweepSpec, TrialPlan, load_sweep
-from safex.eval.tracking import MlflowTracker, flatten
+from safex.eval.tracking import MlflowTracker, flatten, redact_uri
 from safex.orchestration.callbacks import MlflowCallback, ProgressCallback
 from safex.orchestration.ray_trial import trial_trainable
 
 DEFAULT_STORAGE = "safex_runs"
 TUNE_DIR = "tune"
 SUBMISSION_FILE = "submission.json"
-# Tune's own bundle for the trainable function: it only waits on actors.
-DRIVER_BUNDLE = {"CPU": 0.01}
 
 
 @dataclass(frozen=True)
@@ -59,12 +57,31 @@ def git_commit() -> str:
 
 
 def init_local_ray(num_cpus: int | None = None, dashboard: bool = False) -> None:
-    """An embedded Ray bound to loopback; its unauthenticated dashboard only on request."""
+    """An embedded Ray bound to loopback; its unauthenticated dashboard only on request.
+
+    Ray's job, dashboard and GCS endpoints have no authentication. On Linux, Ray replaces a
+    requested 127.0.0.1 by the machine's routable address unless its single-machine mode
+    (the one it uses on macOS and Windows) is on, so we switch that mode on, for this
+    process and for the Ray processes it starts.
+    """
     if ray.is_initialized():
         return
+    from ray._private import ray_constants
+
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
     ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=dashboard,
-             dashboard_host="127.0.0.1", _node_ip_address="127.0.0.1",
-             configure_logging=False, log_to_driver=False)
+             dashboard_host="127.0.0.1", configure_logging=False, log_to_driver=False)
+
+
+def public_resolved(spec: SweepSpec) -> dict[str, Any]:
+    """The resolved sweep with the tracking URI's credentials redacted (for params, logs)."""
+    resolved = spec.resolved()
+    tracking = dict(resolved.get("tracking") or {})
+    if tracking.get("uri"):
+        tracking["uri"] = redact_uri(str(tracking["uri"]))
+    resolved["tracking"] = tracking
+    return resolved
 
 
 def latest_submission(storage: pathlib.Path, name: str) -> pathlib.Path | None:
@@ -113,8 +130,8 @@ def run_sweep(path: str | os.PathLike[str], *, resume: str | bool = False,
             tags={"safex.submission_id": submission_id, "safex.role": "sweep",
                   "safex.sweep": spec.name, "safex.version": __version__,
                   "git_commit": git_commit()},
-            params=flatten("", spec.resolved()))
-        tracker.log_text(parent_run_id, yaml.safe_dump(spec.resolved(), sort_keys=False),
+            params=flatten("", public_resolved(spec)))
+        tracker.log_text(parent_run_id, yaml.safe_dump(public_resolved(spec), sort_keys=False),
                          "resolved_sweep.yaml")
         (directory / SUBMISSION_FILE).write_text(json.dumps({
             "submission_id": submission_id, "parent_run_id": parent_run_id,
@@ -122,7 +139,9 @@ def run_sweep(path: str | os.PathLike[str], *, resume: str | bool = False,
             "experiment_id": tracker.experiment_id, "tracking_uri": tracker.display_uri,
         }, indent=2) + "\n")
 
-    init_local_ray(num_cpus, dashboard) if not ray.is_initialized() else None
+    # Frequent checkpoints are our exactly-once logging design, not a misconfiguration.
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
+    init_local_ray(num_cpus, dashboard)
     tuner = _tuner(spec, plans, directory, tracker, parent_run_id, submission_id, progress,
                    restore=bool(resume))
     results = tuner.fit()
@@ -145,8 +164,9 @@ def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,
            tracker: MlflowTracker, parent_run_id: str, submission_id: str, progress: bool,
            restore: bool) -> tune.Tuner:
     resources = plans[0].resources
-    trainable = tune.with_resources(
-        trial_trainable, tune.PlacementGroupFactory([DRIVER_BUNDLE, *resources.bundles()]))
+    # Bundle 0 (the learner's) also hosts the Tune function driving the trial.
+    trainable = tune.with_resources(trial_trainable,
+                                    tune.PlacementGroupFactory(resources.bundles()))
     callbacks: list[tune.Callback] = [MlflowCallback(
         tracker, parent_run_id, submission_id, git_commit(),
         {p.trial_id: _resolved_yaml(p) for p in plans})]

@@ -62,6 +62,27 @@ class TrialSpec:
         return asdict(self)
 
 
+def check_resumable(saved: Mapping[str, Any], spec: TrialSpec) -> None:
+    """A checkpoint continues only the same trial; only its budget may grow."""
+    mine = {k: v for k, v in spec.as_dict().items() if k != "total_steps"}
+    theirs = {k: v for k, v in dict(saved).items() if k != "total_steps"}
+    if _plain(mine) != _plain(theirs):
+        diff = sorted(k for k in mine.keys() | theirs.keys()
+                      if _plain(mine.get(k)) != _plain(theirs.get(k)))
+        raise ValueError(f"checkpoint was written for a different trial (differs in "
+                         f"{', '.join(diff)}): checkpoint {dict(saved)}, requested "
+                         f"{spec.as_dict()}")
+
+
+def _plain(value: Any) -> Any:
+    """Tuples and lists compare alike (YAML, JSON and checkpoints disagree on them)."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    return value
+
+
 def epoch_metrics(trajectories: list[Trajectory], stats: UpdateStats, totals: dict[str, float],
                   sample_s: float, update_s: float) -> dict[str, float]:
     """The documented per-epoch metric catalogue (METRIC_NAMES) from raw results."""
@@ -159,10 +180,7 @@ class TrialRunner:
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        if dict(state["spec"]) != self.spec.as_dict():
-            raise ValueError("checkpoint was written for a different trial spec:\n"
-                             f"  checkpoint: {dict(state['spec'])}\n  requested:  "
-                             f"{self.spec.as_dict()}")
+        check_resumable(state["spec"], self.spec)
         self.learner.load_state_dict(state["learner"])
         for worker, worker_state in zip(self.workers, state["workers"], strict=True):
             worker.set_state(worker_state)

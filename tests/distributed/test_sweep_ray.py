@@ -1,0 +1,159 @@
+"""Sweeps on the real (embedded, local) Ray with the real MLflow SQLite store."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import socket
+import threading
+
+import numpy as np
+import pytest
+import ray
+
+from safex.core.checkpoint import load_checkpoint
+from safex.eval.tracking import MlflowTracker
+from safex.orchestration.ray_trial import RayTrialRunner
+from safex.orchestration.sweep import run_sweep
+from safex.orchestration.trial import METRIC_NAMES, TrialSpec
+
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("ray_session")]
+
+
+def _tracker(tmp_path: pathlib.Path, name: str) -> MlflowTracker:
+    return MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", name)
+
+
+def _listening_addresses(pids: set[int]) -> set[str]:
+    """Local addresses of the TCP sockets that processes `pids` listen on (from /proc)."""
+    inodes: set[str] = set()
+    for pid in pids:
+        fd_dir = pathlib.Path(f"/proc/{pid}/fd")
+        for fd in fd_dir.iterdir() if fd_dir.exists() else ():
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    addresses = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in pathlib.Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A = LISTEN
+                addresses.add(fields[1].split(":")[0])
+    return addresses
+
+
+def _ray_pids() -> set[int]:
+    pids = set()
+    for proc in pathlib.Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if "ray" in cmd and ("gcs_server" in cmd or "raylet" in cmd or "ray::" in cmd
+                                 or "default_worker" in cmd or "dashboard" in cmd):
+                pids.add(int(proc.name))
+    return pids
+
+
+def test_embedded_ray_binds_loopback_without_dashboard() -> None:
+    nodes = ray.nodes()
+    assert nodes and all(n["NodeManagerAddress"] == "127.0.0.1" for n in nodes)
+    addresses = _listening_addresses(_ray_pids())
+    assert addresses, "found no listening Ray sockets to check"
+    # 0100007F = 127.0.0.1 (IPv4 table), ...FFFF00007F000001... = ::ffff:127.0.0.1 (IPv6).
+    assert all(a == "0100007F" or a.endswith("FFFF00000100007F") for a in addresses), addresses
+    with socket.socket() as probe:  # no dashboard on its default port
+        assert probe.connect_ex(("127.0.0.1", 8265)) != 0
+
+
+def test_sweep_writes_parent_and_child_runs(tmp_path: pathlib.Path, sweep_file) -> None:
+    path = sweep_file("tiny")
+    result = run_sweep(path, storage=tmp_path / "runs", progress=False)
+    assert sorted(result.finished) == ["ppo-PointGoal1-s0", "ppo_lagrangian-PointGoal1-s0"]
+    assert result.failed == {}
+
+    tracker = _tracker(tmp_path, "tiny")
+    parent = tracker.client.get_run(result.parent_run_id)
+    assert parent.info.status == "FINISHED"
+    assert parent.data.tags["safex.submission_id"] == result.submission_id
+    assert parent.data.params["budget.total_steps"] == "3000"
+    children = tracker.child_runs(result.parent_run_id)
+    assert len(children) == 2
+    for run in children:
+        assert run.info.status == "FINISHED"
+        tags = run.data.tags
+        assert {tags["env"], tags["robot"], tags["task"], tags["level"], tags["seed"]} == {
+            "PointGoal1", "Point", "Goal", "1", "0"}
+        assert tags["algorithm"] in ("ppo", "ppo_lagrangian")
+        assert tags["safex.version"] and tags["git_commit"] and tags["ray.node_id"]
+        # The fully resolved algorithm config, defaults included.
+        assert run.data.params["algo.clip_ratio"] == "0.2"
+        assert run.data.params["algo.hidden_sizes"] == "[16, 16]"
+        assert set(METRIC_NAMES) - {"train/ep_ret", "train/ep_cost", "train/ep_len"} <= set(
+            run.data.metrics)
+        for key in ("time/env_steps", "loss/pi", "train/cost_rate"):
+            assert [s for s, _ in tracker.metric_series(run.info.run_id, key)] == [0, 1, 2]
+        assert tracker.metric_series(run.info.run_id, "time/env_steps")[-1][1] == 3000
+        artifacts = {a.path for a in tracker.client.list_artifacts(run.info.run_id)}
+        assert {"resolved.yaml", "checkpoint"} <= artifacts
+        local = tracker.client.download_artifacts(run.info.run_id, "checkpoint/trial.pt",
+                                                  str(tmp_path))
+        state = load_checkpoint(local)
+        assert len(state["history"]) == 3
+    lagrangian = next(r for r in children if r.data.tags["algorithm"] == "ppo_lagrangian")
+    assert lagrangian.data.params["algo.cost_limit"] == "5.0"
+
+
+def test_failing_trial_is_marked_failed_and_the_sweep_goes_on(
+        tmp_path: pathlib.Path, sweep_file, tiny_sweep: str) -> None:
+    # exp(1000) = inf: the policy emits non-finite actions and the env refuses them.
+    body = tiny_sweep.replace("ppo: {{hidden_sizes: [16, 16]}}",
+                              "ppo: {{hidden_sizes: [16, 16], log_std_init: 1000.0}}")
+    path = sweep_file("broken", body)
+    result = run_sweep(path, storage=tmp_path / "runs", progress=False)
+    assert result.finished == ["ppo_lagrangian-PointGoal1-s0"]
+    assert list(result.failed) == ["ppo-PointGoal1-s0"]
+    runs = {r.info.run_name: r for r in _tracker(tmp_path, "broken").child_runs(
+        result.parent_run_id)}
+    assert runs["ppo-PointGoal1-s0"].info.status == "FAILED"
+    assert "action must be finite" in runs["ppo-PointGoal1-s0"].data.tags["safex.error"]
+    assert runs["ppo_lagrangian-PointGoal1-s0"].info.status == "FINISHED"
+
+
+def _comparable(history: list[dict[str, float]]) -> list[dict[str, float]]:
+    return [{k: v for k, v in h.items() if not k.startswith("perf/")} for h in history]
+
+
+def test_killed_rollout_worker_loses_no_epoch() -> None:
+    spec = TrialSpec(algo="ppo_lagrangian", env="PointButton1", seed=2, total_steps=12_000,
+                     steps_per_epoch=4000, num_workers=2, envs_per_worker=2,
+                     config={"hidden_sizes": (16, 16)})
+    reference = RayTrialRunner(spec, learner_cpus=0.25, worker_cpus=0.25)
+    while not reference.done:
+        reference.run_epoch()
+    expected = _comparable(reference.history)
+    expected_weights = ray.get(reference.learner.get_weights.remote())["models"]
+    reference.shutdown()
+
+    runner = RayTrialRunner(spec, learner_cpus=0.25, worker_cpus=0.25)
+    runner.run_epoch()
+    # Kill a worker process mid-sampling (Ray restarts it) ...
+    killer = threading.Timer(0.3, lambda: ray.kill(runner.workers[0], no_restart=False))
+    killer.start()
+    runner.run_epoch()
+    killer.join()
+    # ... and the other one between epochs.
+    ray.kill(runner.workers[1], no_restart=False)
+    runner.run_epoch()
+    assert runner.worker_restarts >= 2
+    assert len(runner.history) == 3
+    for got, want in zip(_comparable(runner.history), expected, strict=True):
+        assert got == pytest.approx(want, nan_ok=True)
+    weights = ray.get(runner.learner.get_weights.remote())["models"]
+    for key, value in expected_weights.items():
+        np.testing.assert_array_equal(weights[key], value)
+    runner.shutdown()
