@@ -1,0 +1,191 @@
+"""Sweeps as users run them, in separate processes: a killed driver resumed, a simulated
+two-node cluster, and a Ray head started here receiving the sweep through Ray Jobs."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import re
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from safex.eval.tracking import MlflowTracker
+
+pytestmark = pytest.mark.slow
+
+SWEEP = """\
+name: {name}
+algorithms:
+  ppo_lagrangian: {{hidden_sizes: [16, 16]}}
+  trpo: {{hidden_sizes: [16, 16]}}
+envs: [PointGoal0]
+seeds: [0]
+budget: {{total_steps: {steps}, steps_per_epoch: 1000}}
+resources: {{rollout_workers: 1, envs_per_worker: 2, worker_cpus: 0.5, learner_cpus: 0.5,
+            max_concurrent_trials: 2, max_failures: 0}}
+tracking: {{uri: "sqlite:///{db}"}}
+checkpoint_every: 1
+"""
+
+
+def _sweep(tmp_path: pathlib.Path, name: str, steps: int) -> pathlib.Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(SWEEP.format(name=name, steps=steps, db=tmp_path / "mlflow.db"))
+    return path
+
+
+def _safex(*args: str) -> list[str]:
+    return [sys.executable, "-m", "safex", *args]
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("RAY_ADDRESS", None)
+    return env
+
+
+def _tracker(tmp_path: pathlib.Path, name: str) -> MlflowTracker:
+    return MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", name)
+
+
+def _epochs_logged(tracker: MlflowTracker) -> dict[str, list[int]]:
+    runs = tracker.client.search_runs([tracker.experiment_id],
+                                      filter_string="tags.`safex.trial_id` != ''")
+    return {r.info.run_name: [s for s, _ in tracker.metric_series(r.info.run_id,
+                                                                  "time/env_steps")]
+            for r in runs}
+
+
+def test_killed_driver_resumes_without_duplicates(tmp_path: pathlib.Path) -> None:
+    path = _sweep(tmp_path, "crash", steps=6000)
+    driver = subprocess.Popen(_safex("submit", str(path), "--storage", "runs"), cwd=tmp_path,
+                              env=_env(), start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            if (tmp_path / "mlflow.db").exists():
+                logged = _epochs_logged(_tracker(tmp_path, "crash"))
+                if logged and max(len(v) for v in logged.values()) >= 2:
+                    break
+            assert driver.poll() is None, "the sweep ended before it could be interrupted"
+            time.sleep(0.5)
+        else:
+            pytest.fail("no epoch was logged within 240 s")
+    finally:
+        os.killpg(driver.pid, signal.SIGKILL)  # the driver and its embedded Ray
+        driver.wait()
+    before = _epochs_logged(_tracker(tmp_path, "crash"))
+    assert all(len(v) < 6 for v in before.values()), before
+
+    done = subprocess.run(_safex("submit", str(path), "--storage", "runs", "--resume"),
+                          cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    tracker = _tracker(tmp_path, "crash")
+    after = _epochs_logged(tracker)
+    assert after == {"ppo_lagrangian-PointGoal0-s0": list(range(6)),
+                     "trpo-PointGoal0-s0": list(range(6))}
+    # Still one parent run for the submission, and every run finished.
+    runs = tracker.client.search_runs([tracker.experiment_id])
+    assert sorted(r.info.status for r in runs) == ["FINISHED"] * 3
+    assert sum(1 for r in runs if r.data.tags.get("safex.role") == "sweep") == 1
+    # Metric values continue: env steps grow by one epoch each step, across the crash.
+    for run in runs:
+        series = tracker.metric_series(run.info.run_id, "time/env_steps")
+        if series:
+            assert [v for _, v in series] == [1000.0 * (k + 1) for k in range(6)]
+
+
+def test_simulated_two_node_cluster_spreads_trials(tmp_path: pathlib.Path) -> None:
+    path = _sweep(tmp_path, "twonode", steps=2000)
+    script = textwrap.dedent(f"""
+        import json, ray
+        from ray.cluster_utils import Cluster
+        from safex.orchestration.sweep import run_sweep
+        cluster = Cluster(initialize_head=True, head_node_args={{"num_cpus": 1}})
+        cluster.add_node(num_cpus=1)
+        ray.init(address=cluster.address)
+        result = run_sweep({str(path)!r}, storage={str(tmp_path / 'runs')!r}, progress=False)
+        print(json.dumps({{"finished": result.finished, "failed": result.failed,
+                           "nodes": len(ray.nodes())}}))
+        ray.shutdown()
+        cluster.shutdown()
+    """)
+    out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=_env(),
+                         capture_output=True, text=True, timeout=400)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["nodes"] == 2 and summary["failed"] == {}
+    assert len(summary["finished"]) == 2
+    tracker = _tracker(tmp_path, "twonode")
+    runs = tracker.client.search_runs([tracker.experiment_id],
+                                      filter_string="tags.`safex.trial_id` != ''")
+    nodes = {r.data.tags["ray.node_id"] for r in runs}
+    assert len(nodes) == 2, "both trials ran on the same node"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_submit_to_a_ray_head_through_ray_jobs(tmp_path: pathlib.Path) -> None:
+    path = _sweep(tmp_path, "remote", steps=2000)
+    gcs, dash = _free_port(), _free_port()
+    env = {**_env(), "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    ray_bin = str(pathlib.Path(sys.executable).with_name("ray"))
+    head = subprocess.Popen(
+        [ray_bin, "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={gcs}",
+         "--include-dashboard=true", "--dashboard-host=127.0.0.1", f"--dashboard-port={dash}",
+         "--num-cpus=2", "--disable-usage-stats"],
+        cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    address = f"http://127.0.0.1:{dash}"
+    try:
+        deadline = time.monotonic() + 120
+        while subprocess.run(_safex("status", "--address", address), env=env,
+                             capture_output=True).returncode != 0:
+            assert head.poll() is None, "ray start --head exited"
+            assert time.monotonic() < deadline, "the Ray head did not come up"
+            time.sleep(1)
+        submitted = subprocess.run(_safex("submit", str(path), "--address", address,
+                                          "--storage", str(tmp_path / "runs")),
+                                   cwd=tmp_path, env=env, capture_output=True, text=True,
+                                   timeout=120)
+        assert submitted.returncode == 0, submitted.stderr[-2000:]
+        job = re.search(r"as Ray job (\S+)", submitted.stdout).group(1)
+        status = ""
+        deadline = time.monotonic() + 400
+        while time.monotonic() < deadline:
+            status = subprocess.run(_safex("status", job, "--address", address), env=env,
+                                    capture_output=True, text=True).stdout
+            if re.search(r"status: (SUCCEEDED|FAILED|STOPPED)", status):
+                break
+            time.sleep(2)
+        logs = subprocess.run(_safex("logs", job, "--address", address), env=env,
+                              capture_output=True, text=True).stdout
+        assert "status: SUCCEEDED" in status, status + logs[-3000:]
+        assert "2 trials finished, 0 failed" in logs
+        table = subprocess.run(_safex("status", "--address", address), env=env,
+                               capture_output=True, text=True).stdout
+        assert job in table and "remote" in table
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+    tracker = _tracker(tmp_path, "remote")
+    runs = tracker.client.search_runs([tracker.experiment_id])
+    assert sorted(r.info.status for r in runs) == ["FINISHED"] * 3
+    with socket.socket() as probe:  # the head is gone
+        assert probe.connect_ex(("127.0.0.1", dash)) != 0
