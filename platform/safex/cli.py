@@ -115,12 +115,10 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         print(f"  follow: safex logs {job} --address {args.address} --follow")
         print(f"  status: safex status {job} --address {args.address}")
         return 0
-    import ray
-
-    from safex.orchestration.sweep import run_sweep
+    from safex.orchestration.sweep import connect_cluster, run_sweep
 
     if args.in_cluster or args.address:
-        ray.init(address=args.address or "auto", configure_logging=False, log_to_driver=False)
+        connect_cluster(args.address or "auto")
     print(plan_summary(spec, max_rows=20), flush=True)
     result = run_sweep(args.file, resume=resume, storage=args.storage, num_cpus=args.num_cpus,
                        dashboard=args.dashboard)

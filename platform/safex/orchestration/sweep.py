@@ -74,6 +74,11 @@ def init_local_ray(num_cpus: int | None = None, dashboard: bool = False) -> None
              dashboard_host="127.0.0.1", configure_logging=False, log_to_driver=False)
 
 
+def connect_cluster(address: str) -> None:
+    """Drive the sweep from this process on an existing cluster (`auto` or HOST:PORT)."""
+    ray.init(address=address, configure_logging=False, log_to_driver=False)
+
+
 def public_resolved(spec: SweepSpec) -> dict[str, Any]:
     """The resolved sweep with the tracking URI's credentials redacted (for params, logs)."""
     resolved = spec.resolved()

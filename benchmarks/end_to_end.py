@@ -1,0 +1,72 @@
+"""End-to-end training throughput: PPO-Lagrangian on PointGoal1, paper-sized networks.
+
+Env steps per second *including learning* for the in-process loop and for the Ray trial
+(learner actor + rollout-worker actors) with 1 and 2 workers, plus the sampling-only rate,
+so that Ray's overhead and the worker scaling can be read off. First epoch excluded
+(actor start-up, allocator warm-up). Targets (issue 4, 2-core machine): >= 1,500 env
+steps/s end to end; Ray overhead against the in-process loop under 15%; 2 workers sample
+>= 1.6x faster than 1.
+
+Run: `python benchmarks/end_to_end.py [--epochs 4] [--steps-per-epoch 30000]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from collections.abc import Callable
+from typing import Any
+
+import ray
+
+from safex.orchestration.ray_trial import RayTrialRunner
+from safex.orchestration.sweep import init_local_ray
+from safex.orchestration.trial import TrialRunner, TrialSpec
+
+
+def measure(make: Callable[[], Any], epochs: int) -> tuple[float, float]:
+    """(end-to-end steps/s, sampling steps/s), medians over epochs after the first."""
+    runner = make()
+    totals, samples = [], []
+    for _ in range(epochs):
+        m = runner.run_epoch()
+        steps = m["time/env_steps"] - (runner.history[-2]["time/env_steps"]
+                                       if len(runner.history) > 1 else 0.0)
+        totals.append(steps / (m["perf/sample_s"] + m["perf/update_s"]))
+        samples.append(steps / m["perf/sample_s"])
+    if hasattr(runner, "shutdown"):
+        runner.shutdown()
+    return statistics.median(totals[1:]), statistics.median(samples[1:])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--epochs", type=int, default=4)
+    parser.add_argument("--steps-per-epoch", type=int, default=30_000)
+    parser.add_argument("--envs-per-worker", type=int, default=10)
+    args = parser.parse_args()
+
+    def spec(workers: int) -> TrialSpec:
+        return TrialSpec(algo="ppo_lagrangian", env="PointGoal1", seed=0,
+                         total_steps=args.epochs * args.steps_per_epoch,
+                         steps_per_epoch=args.steps_per_epoch, num_workers=workers,
+                         envs_per_worker=args.envs_per_worker // workers)
+
+    local, local_sample = measure(lambda: TrialRunner(spec(1)), args.epochs)
+    init_local_ray()
+    one, one_sample = measure(lambda: RayTrialRunner(spec(1), 1.0, 1.0), args.epochs)
+    two, two_sample = measure(lambda: RayTrialRunner(spec(2), 0.5, 0.75), args.epochs)
+    ray.shutdown()
+    print(f"PPO-Lagrangian, PointGoal1, (256, 256), {args.steps_per_epoch} steps/epoch, "
+          f"{args.envs_per_worker} envs in total")
+    print(f"{'setup':<24}{'end-to-end sps':>16}{'sampling sps':>14}")
+    for name, total, sample in (("in-process loop", local, local_sample),
+                                ("Ray, 1 worker", one, one_sample),
+                                ("Ray, 2 workers", two, two_sample)):
+        print(f"{name:<24}{total:>16.0f}{sample:>14.0f}")
+    print(f"Ray overhead (1 worker vs in-process): {1 - one / local:+.1%}")
+    print(f"sampling speed-up, 2 workers vs 1: {two_sample / one_sample:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
