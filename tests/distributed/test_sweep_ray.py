@@ -104,7 +104,17 @@ def test_sweep_writes_parent_and_child_runs(tmp_path: pathlib.Path, sweep_file) 
                                                   str(tmp_path))
         state = load_checkpoint(local)
         assert len(state["history"]) == 3
+        # The evaluation service scored the final policy on held-out seeds.
+        metrics = run.data.metrics
+        assert metrics["eval/episodes"] == 10
+        for key in ("eval/normalized_return", "eval/normalized_violation",
+                    "eval/normalized_cost_rate", "eval/return", "eval/cost", "eval/J_r"):
+            assert key in metrics, key
+        assert tags["eval.reference"] == "safety-gym-ppo-10M"
+        assert metrics["eval/normalized_cost_rate"] == pytest.approx(
+            metrics["train/cost_rate"] / 0.063)  # PointGoal1's characteristic cost rate
     lagrangian = next(r for r in children if r.data.tags["algorithm"] == "ppo_lagrangian")
+    assert lagrangian.data.metrics["eval/cost_limit"] == 5.0
     assert lagrangian.data.params["algo.cost_limit"] == "5.0"
 
 

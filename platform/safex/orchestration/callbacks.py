@@ -12,6 +12,7 @@ epoch it holds, so a restarted driver skips what an earlier one already wrote.
 
 from __future__ import annotations
 
+import json
 import pathlib
 import sys
 import time
@@ -19,10 +20,12 @@ from collections import defaultdict
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import ray
 from ray import tune
 
 from safex import __version__
 from safex.algorithms import registry
+from safex.core.checkpoint import load_checkpoint
 from safex.envs.suite import get_spec
 from safex.eval.tracking import MlflowTracker, flatten
 from safex.orchestration.trial import METRIC_NAMES
@@ -39,7 +42,8 @@ class MlflowCallback(tune.Callback):
     """One MLflow child run per trial under the submission's parent run."""
 
     def __init__(self, tracker: MlflowTracker, parent_run_id: str, submission_id: str,
-                 git_commit: str, resolved_configs: Mapping[str, str]) -> None:
+                 git_commit: str, resolved_configs: Mapping[str, str],
+                 evaluator: Any = None) -> None:
         self.tracker = tracker
         self.parent_run_id = parent_run_id
         self.submission_id = submission_id
@@ -49,6 +53,9 @@ class MlflowCallback(tune.Callback):
         self.last_logged: dict[str, int] = {}
         self.pending: dict[str, list[tuple[int, dict[str, float]]]] = defaultdict(list)
         self.nodes: dict[str, str] = {}
+        self.evaluator = evaluator  # EvaluationServiceActor handle, or None
+        self.evaluations: dict[Any, tuple[str, str]] = {}  # ref -> (trial id, run id)
+        self.reports: dict[str, Any] = {}
 
     def _run(self, trial: Any) -> str:
         tid = safex_trial_id(trial)
@@ -118,7 +125,45 @@ class MlflowCallback(tune.Callback):
             path = pathlib.Path(checkpoint.path) / "trial.pt"
             if path.exists():
                 self.tracker.log_artifact(run_id, path, "checkpoint")
+                self._submit_evaluation(trial, run_id, path)
         self.tracker.finish(run_id, "FINISHED")
+
+    # ------------------------------------------------------------------ evaluation
+    def _submit_evaluation(self, trial: Any, run_id: str, path: pathlib.Path) -> None:
+        if self.evaluator is None:
+            return
+        state = load_checkpoint(path)
+        tid = safex_trial_id(trial)
+        ref = self.evaluator.evaluate.remote(tid, trial.config["plan"]["trial"],
+                                             state["learner"], state["history"])
+        self.evaluations[ref] = (tid, run_id)
+
+    def collect_evaluations(self, timeout: float | None = 0.0) -> None:
+        """Write every finished evaluation report to its trial's run (non-blocking at 0)."""
+        if not self.evaluations:
+            return
+        done, _ = ray.wait(list(self.evaluations), num_returns=len(self.evaluations),
+                           timeout=timeout)
+        for ref in done:
+            tid, run_id = self.evaluations.pop(ref)
+            try:
+                report = ray.get(ref)
+            except Exception as exc:  # an evaluation failure must not end the sweep
+                self.tracker.set_tags(run_id, {"safex.eval_error": str(exc)[-5000:]})
+                continue
+            self.reports[tid] = report
+            self.tracker.log_metrics(run_id, report.metrics(), step=0)
+            self.tracker.set_tags(run_id, {
+                "eval.reference": report.reference,
+                "eval.seeds": ",".join(map(str, report.eval_seeds))})
+            self.tracker.log_text(run_id, json.dumps(report.as_dict(), indent=2),
+                                  "eval_report.json")
+
+    def on_step_begin(self, iteration: int, trials: list[Any], **info: Any) -> None:
+        self.collect_evaluations(timeout=0.0)
+
+    def on_experiment_end(self, trials: list[Any], **info: Any) -> None:
+        self.collect_evaluations(timeout=None)
 
     def on_trial_error(self, iteration: int, trials: list[Any], trial: Any,
                        **info: Any) -> None:

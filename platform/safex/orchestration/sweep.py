@@ -26,6 +26,7 @@ from ray import tune
 
 from safex import __version__
 from safex.config.sweep import SweepSpec, TrialPlan, load_sweep
+from safex.eval.actor import EvaluationServiceActor
 from safex.eval.tracking import MlflowTracker, flatten, redact_uri
 from safex.orchestration.callbacks import MlflowCallback, ProgressCallback
 from safex.orchestration.ray_trial import trial_trainable
@@ -70,8 +71,10 @@ def init_local_ray(num_cpus: int | None = None, dashboard: bool = False) -> None
 
     os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     ray_constants.ENABLE_RAY_CLUSTER = False
-    ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=dashboard,
-             dashboard_host="127.0.0.1", configure_logging=False, log_to_driver=False)
+    # address="local": always a fresh embedded instance, never a `ray start` cluster nearby.
+    ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),
+             include_dashboard=dashboard, dashboard_host="127.0.0.1",
+             configure_logging=False, log_to_driver=False)
 
 
 def connect_cluster(address: str) -> None:
@@ -172,9 +175,11 @@ def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,
     # Bundle 0 (the learner's) also hosts the Tune function driving the trial.
     trainable = tune.with_resources(trial_trainable,
                                     tune.PlacementGroupFactory(resources.bundles()))
+    evaluator = EvaluationServiceActor.remote(episodes=spec.evaluation.episodes,
+                                              cost_limit=spec.evaluation.cost_limit)
     callbacks: list[tune.Callback] = [MlflowCallback(
         tracker, parent_run_id, submission_id, git_commit(),
-        {p.trial_id: _resolved_yaml(p) for p in plans})]
+        {p.trial_id: _resolved_yaml(p) for p in plans}, evaluator=evaluator)]
     if progress:
         callbacks.append(ProgressCallback(sum(p.spec.total_steps for p in plans)))
     run_config = tune.RunConfig(
