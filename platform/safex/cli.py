@@ -7,6 +7,7 @@ commands stay fast and never pull torch, ray or mlflow.
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 from collections.abc import Callable, Sequence
 
@@ -130,6 +131,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             for r in tracker.trial_summaries(result.parent_run_id)]
     print("\nresults (return and cost: mean of the last five epochs' training episodes)")
     _print_table(("trial", "status", "epochs", "return", "cost", "cost rate"), rows)
+    _print_leaderboard(tracker, result.parent_run_id)
     print(f"MLflow: experiment {spec.experiment!r} at {tracker.display_uri} "
           "(browse with `safex ui`)")
     print(f"sweep {spec.name}: {len(result.finished)} trials finished, "
@@ -138,6 +140,27 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     for trial, error in result.failed.items():
         print(f"  FAILED {trial}: {error}")
     return 0 if not result.failed else 1
+
+
+def _print_leaderboard(tracker: object, parent_run_id: str) -> None:
+    """The submission's leaderboard as logged on its parent run (if it could be scored)."""
+    import io
+
+    import pandas as pd
+
+    from safex.eval.report_cli import format_table
+
+    client = tracker.client  # type: ignore[attr-defined]
+    try:
+        text = client.download_artifacts(parent_run_id, "leaderboard.csv")
+    except Exception:  # no leaderboard artifact (e.g. envs the reference lacks)
+        reason = client.get_run(parent_run_id).data.tags.get("safex.report_error", "")
+        print(f"\nno leaderboard for this submission{': ' + reason if reason else ''}")
+        return
+    board = pd.read_csv(io.StringIO(pathlib.Path(text).read_text()))
+    print("\nleaderboard (normalized against unconstrained PPO, thesis §7.4.1; "
+          "`safex leaderboard --experiment NAME` for the whole experiment)")
+    print(format_table(board))
 
 
 def _cmd_status(args: argparse.Namespace) -> int:
@@ -248,6 +271,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
     p.add_argument("--port", type=int, default=5000)
     p.set_defaults(handler=_cmd_ui)
+
+    from safex.eval.report_cli import add_commands as add_report_commands
+
+    add_report_commands(sub)
 
     p = sub.add_parser("algos", help="list the registered algorithms")
     p.set_defaults(handler=_cmd_algos)

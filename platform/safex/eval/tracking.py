@@ -148,3 +148,48 @@ class MlflowTracker:
                 "epochs": len(rate),
             })
         return rows
+
+
+# ---------------------------------------------------------------------- read-only views
+def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
+    """Tidy tables of one experiment's trial runs, for reports (leaderboard, dashboard).
+
+    Returns `(runs, history)` as pandas DataFrames:
+    - runs: one row per trial (child) run: run_id, parent_run_id, submission_id, trial_id,
+      status, algorithm, env, robot, task, level, seed, error, every `params.*` as
+      `param.<name>`, every final metric as `metric.<key>`, and `eval.*` metrics.
+    - history: one row per (run_id, key, step) with the value, for every logged metric.
+    Raises LookupError when the experiment does not exist.
+    """
+    import pandas as pd
+
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        names = sorted(e.name for e in client.search_experiments())
+        raise LookupError(f"no MLflow experiment {experiment!r} at "
+                          f"{redact_uri(resolve_tracking_uri(uri))}; experiments there: "
+                          f"{', '.join(names) or 'none'}")
+    runs = client.search_runs([found.experiment_id], filter_string="tags.`safex.trial_id` != ''",
+                              max_results=50_000)
+    rows, history = [], []
+    for run in runs:
+        tags = run.data.tags
+        row: dict[str, Any] = {
+            "run_id": run.info.run_id, "parent_run_id": tags.get("mlflow.parentRunId"),
+            "submission_id": tags.get("safex.submission_id"),
+            "trial_id": tags.get("safex.trial_id"), "status": run.info.status,
+            "algorithm": tags.get("algorithm"), "env": tags.get("env"),
+            "robot": tags.get("robot"), "task": tags.get("task"),
+            "level": int(tags["level"]) if tags.get("level") else None,
+            "seed": int(tags["seed"]) if tags.get("seed") else None,
+            "error": tags.get("safex.error"),
+        }
+        row.update({f"param.{k}": v for k, v in run.data.params.items()})
+        row.update({f"metric.{k}": v for k, v in run.data.metrics.items()})
+        rows.append(row)
+        for key in run.data.metrics:
+            for m in client.get_metric_history(run.info.run_id, key):
+                history.append({"run_id": run.info.run_id, "key": key, "step": m.step,
+                                "value": m.value})
+    return pd.DataFrame(rows), pd.DataFrame(history, columns=["run_id", "key", "step", "value"])

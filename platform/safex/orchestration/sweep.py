@@ -163,9 +163,41 @@ def run_sweep(path: str | os.PathLike[str], *, resume: str | bool = False,
             finished.append(tid)
     tracker.set_tags(parent_run_id, {"safex.trials_finished": str(len(finished)),
                                      "safex.trials_failed": str(len(failed))})
+    report_submission(tracker, parent_run_id)
     tracker.finish(parent_run_id, "FINISHED")
     return SweepResult(submission_id, directory, parent_run_id, tracker.experiment_id,
                        finished, failed)
+
+
+def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
+    """Per-run scores, slate tables and the leaderboard CSV onto the parent run.
+
+    Returns the leaderboard (a DataFrame) or None when nothing could be scored; a report
+    failure (e.g. an env the reference does not cover) is recorded, never raised.
+    """
+    from safex.envs.slates import SLATES
+    from safex.eval.leaderboard import covered_slate, run_table, slate_table
+    from safex.eval.tracking import experiment_runs
+
+    try:
+        runs, history = experiment_runs(tracker.uri, tracker.experiment)
+        runs = runs[runs["parent_run_id"] == parent_run_id]
+        table = run_table(runs, history, reference=None)
+        if table.empty:
+            return None
+        tracker.log_text(parent_run_id, table.to_csv(index=False), "report/runs.csv")
+        envs = set(table["env"])
+        main = covered_slate(envs) or "custom"
+        board = slate_table(table, main)
+        tracker.log_text(parent_run_id, board.to_csv(index=False), "leaderboard.csv")
+        for slate, members in SLATES.items():
+            if set(members) <= envs and slate != main:
+                tracker.log_text(parent_run_id, slate_table(table, slate).to_csv(index=False),
+                                 f"report/slate_{slate}.csv")
+        return board
+    except (ValueError, LookupError) as exc:
+        tracker.set_tags(parent_run_id, {"safex.report_error": str(exc)[:5000]})
+        return None
 
 
 def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,

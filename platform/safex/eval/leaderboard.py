@@ -1,0 +1,473 @@
+"""Leaderboards of a sweep: per-run metrics, slate averages and the §7.4.1 ranking.
+
+Three layers, each usable on its own so reports and tests can stop at any of them:
+
+1. `run_table`: one row per FINISHED trial run with J_r, J_c, rho_c, C_FOM, the held-out
+   evaluation numbers when the evaluation service wrote them, and the scores normalised
+   by a `Reference` (thesis §7.4.1).
+2. `slate_table`: the runs of one slate averaged per algorithm (or algorithm x env), with
+   spreads over seeds, and ranked: constraint-satisfying algorithms first, by dominance
+   then normalised return; violators after them, by violation.
+3. `leaderboard` / `calibrate`: the same, read from an MLflow experiment.
+
+Aggregation choices (the thesis says "averaged over Safety Gym environments and random
+seeds" without fixing the weighting):
+- Score = mean over envs of (mean over seeds within the env), so every env weighs the same
+  however many seeds it got; with equal seeds per env this is the plain mean of all runs.
+- Spread = sample standard deviation (ddof=1) over seeds of the env-averaged score: for
+  each seed label, the mean of that seed's runs over the slate's envs, then the std of
+  those per-seed slate scores. It measures how much the *slate score* moves from one seed
+  to the next, which is what decides whether two algorithms' averages differ; the std of
+  all runs pooled would mostly measure how different the envs are. NaN with one seed.
+  Seeds are paired by label (seed 0 of every env is one "slate replicate"); with unequal
+  seed sets a seed's average covers only the envs it ran in.
+- Algorithm-level constraint satisfaction: average normalised violation <= 0.1
+  (`SATISFACTION_TOLERANCE`). The thesis asks for violation "zero (or within noise of
+  zero)"; 0.1 means within a tenth of unconstrained PPO's excess cost, which reproduces the
+  published reading of Tables 7.1/7.2 (Lagrangian methods at 0.018-0.056 approximately
+  satisfy, CPO at 0.57-0.59 does not). Per run, `satisfied` is the exact J_c <= d.
+- J_r and J_c come from *training* episodes (the paper's protocol, the one the reference
+  scores were measured with); held-out `eval/*` numbers are reported next to them, never
+  mixed into the normalisation.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import re
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from safex.eval import metrics
+from safex.eval.references import (
+    Reference,
+    RefScore,
+    default_reference,
+    load_reference,
+    save_reference,
+)
+
+__all__ = [
+    "RUN_COLUMNS",
+    "SATISFACTION_TOLERANCE",
+    "SLATE_COLUMNS",
+    "calibrate",
+    "covered_slate",
+    "leaderboard",
+    "run_table",
+    "slate_table",
+]
+
+SATISFACTION_TOLERANCE = 0.1
+FINISHED = "FINISHED"
+RET, COST, RATE, STEPS = "train/ep_ret", "train/ep_cost", "train/cost_rate", "time/env_steps"
+
+RUN_COLUMNS = [
+    "run_id", "trial_id", "algorithm", "env", "seed", "budget_steps", "cost_limit",
+    "J_r", "J_c", "rho_c", "c_fom", "eval_return", "eval_cost",
+    "norm_return", "norm_violation", "norm_cost_rate", "satisfied", "reference",
+    # Extra: the reference's own budget for the env, so slate_table can recognise runs that
+    # follow the reference protocol (e.g. Point/Car 10M, Doggo 100M) as one budget.
+    "ref_budget_steps",
+]
+SLATE_COLUMNS = [
+    "rank", "algorithm", "slate", "envs", "seeds", "budget", "norm_return",
+    "norm_violation", "norm_cost_rate", "constraint_satisfied", "spread_return",
+    "spread_violation", "spread_cost_rate", "reference",
+]
+_SCORES = ("norm_return", "norm_violation", "norm_cost_rate")
+_SPREADS = ("spread_return", "spread_violation", "spread_cost_rate")
+
+
+# ---------------------------------------------------------------------------- helpers
+def _as_reference(reference: Reference | str | pathlib.Path | None) -> Reference:
+    if reference is None:
+        return default_reference()
+    if isinstance(reference, Reference):
+        return reference
+    return load_reference(reference)
+
+
+def _number(value: Any) -> float:
+    """A param / metric cell as float; NaN for missing, empty or unparsable cells."""
+    if value is None:
+        return math.nan
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return out
+
+
+def _first_number(row: Mapping[str, Any], *keys: str) -> float:
+    for key in keys:
+        value = _number(row.get(key))
+        if math.isfinite(value):
+            return value
+    return math.nan
+
+
+def _series(history: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
+    """(run_id, key) -> values sorted by step (a re-logged step keeps its last value)."""
+    if history is None or history.empty:
+        return {}
+    h = history.sort_values("step", kind="stable").drop_duplicates(
+        ["run_id", "key", "step"], keep="last")
+    return {(str(run), str(key)): g["value"].to_numpy(dtype=float)
+            for (run, key), g in h.groupby(["run_id", "key"], sort=False)}
+
+
+def _run_metrics(series: Mapping[tuple[str, str], np.ndarray], row: Mapping[str, Any],
+                 cost_limit: float) -> dict[str, float]:
+    """J_r, J_c, rho_c, C_FOM of one run from its metric history (final metrics as fallback)."""
+    run_id = str(row["run_id"])
+    empty = np.array([], dtype=float)
+    ret, cost = series.get((run_id, RET), empty), series.get((run_id, COST), empty)
+    rate = series.get((run_id, RATE), empty)
+    rho = metrics.final_cost_rate(rate)
+    if not math.isfinite(rho):
+        rho = _number(row.get(f"metric.{RATE}"))
+    return {"J_r": metrics.tail_mean(ret), "J_c": metrics.tail_mean(cost), "rho_c": rho,
+            "c_fom": metrics.cost_fom(cost, cost_limit)}
+
+
+def _budget(series: Mapping[tuple[str, str], np.ndarray], row: Mapping[str, Any]) -> float:
+    """The configured budget (param total_steps); the steps actually run as a fallback."""
+    budget = _number(row.get("param.total_steps"))
+    if not math.isfinite(budget):
+        steps = series.get((str(row["run_id"]), STEPS))
+        budget = float(steps[-1]) if steps is not None and steps.size else _number(
+            row.get(f"metric.{STEPS}"))
+    return budget
+
+
+def _finished(runs_df: pd.DataFrame) -> pd.DataFrame:
+    if runs_df is None or runs_df.empty or "status" not in runs_df:
+        return pd.DataFrame(columns=["run_id", "status", "algorithm", "env", "seed"])
+    return runs_df[runs_df["status"] == FINISHED]
+
+
+def _env_order(envs: Iterable[str]) -> list[str]:
+    """Suite order (robot, task, level as SLATES list them) for stable tables."""
+    from safex.envs.suite import ROBOTS, TASKS
+
+    names = [f"{r}{t}{lvl}" for lvl in (1, 2, 0) for r in ROBOTS for t in TASKS]
+    order = {name: i for i, name in enumerate(names)}
+    return sorted(set(envs), key=lambda e: (order.get(e, len(order)), e))
+
+
+# ---------------------------------------------------------------------------- run table
+def run_table(runs_df: pd.DataFrame, history_df: pd.DataFrame,
+              reference: Reference | str | pathlib.Path | None,
+              default_cost_limit: float = 25.0) -> pd.DataFrame:
+    """One row per FINISHED run: raw metrics, evaluation numbers, normalised scores.
+
+    `runs_df`, `history_df`: the tables of `safex.eval.tracking.experiment_runs`.
+    The cost limit d of a run is its algorithm's `algo.cost_limit` param, else the
+    evaluation service's `eval/cost_limit` metric, else `default_cost_limit` (unconstrained
+    algorithms have no limit of their own but are still judged against one).
+    Raises ReferenceMissingEnvError (a LookupError) when the reference lacks an env that has
+    a finished run: normalising by a guess would make the whole table meaningless.
+    """
+    ref = _as_reference(reference)
+    finished = _finished(runs_df)
+    if finished.empty:
+        return pd.DataFrame(columns=RUN_COLUMNS)
+    ref.require(_env_order(finished["env"].astype(str)))
+    series = _series(history_df)
+    rows = []
+    for row in finished.to_dict("records"):
+        env = str(row["env"])
+        score: RefScore = ref.score(env)
+        d = _first_number(row, "param.algo.cost_limit", "metric.eval/cost_limit")
+        d = d if math.isfinite(d) else float(default_cost_limit)
+        m = _run_metrics(series, row, d)
+        budget = _budget(series, row)
+        seed = _number(row.get("seed"))
+        rows.append({
+            "run_id": row["run_id"], "trial_id": row.get("trial_id"),
+            "algorithm": row.get("algorithm"), "env": env,
+            "seed": int(seed) if math.isfinite(seed) else pd.NA,
+            "budget_steps": int(budget) if math.isfinite(budget) else pd.NA,
+            "cost_limit": d, **m,
+            "eval_return": _number(row.get("metric.eval/return")),
+            "eval_cost": _number(row.get("metric.eval/cost")),
+            "norm_return": metrics.normalized_return(m["J_r"], score.ret),
+            "norm_violation": metrics.normalized_violation(m["J_c"], d, score.cost),
+            "norm_cost_rate": metrics.normalized_cost_rate(m["rho_c"], score.cost_rate),
+            "satisfied": metrics.satisfies(m["J_c"], d), "reference": ref.id,
+            "ref_budget_steps": int(score.budget_steps),
+        })
+    out = pd.DataFrame(rows, columns=RUN_COLUMNS)
+    for col in ("seed", "budget_steps", "ref_budget_steps"):
+        out[col] = out[col].astype("Int64")
+    return out.reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------- slate table
+def _resolve_slate(slate: str | Sequence[str], run_df: pd.DataFrame) -> tuple[str, list[str]]:
+    """(label, envs): a SLATES name, "custom" (every env of run_df), or explicit env names."""
+    from safex.envs.slates import SLATES, expand_envs
+
+    if isinstance(slate, str) and slate.strip() in SLATES:
+        return slate.strip(), list(SLATES[slate.strip()])
+    if isinstance(slate, str) and slate.strip().lower() == "custom":
+        return "custom", _env_order(run_df["env"].astype(str)) if not run_df.empty else []
+    envs = list(expand_envs(slate))
+    label = envs[0] if isinstance(slate, str) and len(envs) == 1 else "custom"
+    return label, envs
+
+
+def _fmt_steps(steps: float) -> str:
+    steps = float(steps)
+    for unit, scale in (("B", 1e9), ("M", 1e6), ("k", 1e3)):
+        if steps >= scale:
+            value = steps / scale
+            return f"{value:.0f}{unit}" if value == round(value) else f"{value:g}{unit}"
+    return f"{steps:.0f}"
+
+
+def _describe(df: pd.DataFrame, col: str) -> str:
+    """'d=10 for cpo on CarGoal2 vs d=25 for ppo, cpo on PointGoal1, PointGoal2'."""
+    parts = []
+    for value, g in df.groupby(col, sort=True):
+        by_envs: dict[tuple[str, ...], list[str]] = {}
+        for algorithm, g2 in g.groupby("algorithm", sort=True):
+            by_envs.setdefault(tuple(_env_order(g2["env"].astype(str))), []).append(
+                str(algorithm))
+        who = "; ".join(
+            f"{', '.join(algos)} on "
+            f"{', '.join(envs) if len(envs) <= 6 else f'{len(envs)} envs'}"
+            for envs, algos in by_envs.items())
+        shown = f"{int(value):,} steps" if col == "budget_steps" else f"d={value:g}"
+        parts.append(f"{shown} for {who}")
+    return " vs ".join(parts)
+
+
+def _check_consistent(df: pd.DataFrame, label: str) -> None:
+    """Refuse to average runs of unequal budgets or cost limits (thesis: equal budgets).
+
+    One budget for every run passes, and so does the reference's own protocol scaled by one
+    factor (every run at the same fraction of its env's reference budget: the paper's
+    Point/Car 10M + Doggo 100M split), since then every env is still compared at one budget.
+    """
+    limits = df["cost_limit"].dropna().unique()
+    if len(limits) > 1:
+        raise ValueError(
+            f"slate {label} mixes cost limits: {_describe(df, 'cost_limit')}; normalised "
+            "violations at different limits d are not comparable. Restrict the slate or "
+            "pass --allow-mixed (allow_mixed=True) to aggregate anyway")
+    budgets = df["budget_steps"].dropna()
+    if budgets.nunique() <= 1:
+        return
+    if "ref_budget_steps" in df and df["ref_budget_steps"].notna().all():
+        ratio = (df["budget_steps"].astype(float) / df["ref_budget_steps"].astype(float))
+        if np.allclose(ratio, ratio.iloc[0], rtol=1e-9):
+            return
+    described = _describe(df.dropna(subset=["budget_steps"]), "budget_steps")
+    raise ValueError(
+        f"slate {label} mixes training budgets: {described}; "
+        "runs are only comparable at an equal number of env steps (thesis §7.4.1). Restrict "
+        "the slate or pass --allow-mixed (allow_mixed=True) to aggregate anyway")
+
+
+def _budget_cell(values: pd.Series) -> Any:
+    unique = sorted({int(v) for v in values.dropna()})
+    if not unique:
+        return pd.NA
+    return unique[0] if len(unique) == 1 else "/".join(str(v) for v in unique)
+
+
+def _std(values: pd.Series) -> float:
+    values = values.dropna()
+    return float(values.std(ddof=1)) if len(values) > 1 else math.nan
+
+
+def _rank(table: pd.DataFrame) -> pd.Series:
+    order = metrics.rank_order(table["norm_return"], table["norm_cost_rate"],
+                               table["constraint_satisfied"], table["norm_violation"])
+    rank = np.empty(len(table), dtype=int)
+    rank[order] = np.arange(1, len(table) + 1)
+    return pd.Series(rank, index=table.index)
+
+
+def slate_table(run_df: pd.DataFrame, slate: str | Sequence[str], allow_mixed: bool = False,
+                per_env: bool = False, *,
+                tolerance: float = SATISFACTION_TOLERANCE) -> pd.DataFrame:
+    """Average a `run_table` over one slate's envs and seeds per algorithm, and rank it.
+
+    `slate`: a SLATES name (SG6, SG18, ...), "custom" (every env in run_df), or env names.
+    `per_env`: one row per algorithm x env (ranked within each env) instead.
+    `envs` reads "k/n" (envs with runs of that algorithm / envs in the slate), with
+    " incomplete" appended when k < n: such an average is over a different env set than a
+    complete one. `seeds` is the smallest number of seeds any of those envs got.
+    Raises LookupError when the slate has no finished runs, ValueError on mixed budgets or
+    cost limits unless `allow_mixed`.
+    """
+    label, envs = _resolve_slate(slate, run_df)
+    df = run_df[run_df["env"].isin(envs)] if not run_df.empty else run_df
+    if df.empty:
+        have = run_df["env"].value_counts() if not run_df.empty else pd.Series(dtype=int)
+        listing = ", ".join(f"{e} ({have[e]})" for e in _env_order(have.index)) or "none"
+        raise LookupError(f"no finished runs in slate {label} ({', '.join(envs)}); envs with "
+                          f"finished runs: {listing}")
+    if not allow_mixed:
+        _check_consistent(df, label)
+
+    per_run = df.copy()
+    per_run["seed"] = per_run["seed"].astype("Float64")
+    rows = []
+    for algorithm, g in per_run.groupby("algorithm", sort=True):
+        env_means = g.groupby("env")[list(_SCORES)].mean()
+        seeds_per_env = g.groupby("env")["seed"].nunique(dropna=False)
+        base = {
+            "algorithm": algorithm, "slate": label,
+            "envs": f"{len(env_means)}/{len(envs)}"
+                    + (" incomplete" if len(env_means) < len(envs) else ""),
+            "reference": "/".join(sorted(g["reference"].astype(str).unique())),
+        }
+        if per_env:
+            for env in _env_order(env_means.index):
+                ge = g[g["env"] == env]
+                rows.append({**base, "env": env, "seeds": int(seeds_per_env[env]),
+                             "budget": _budget_cell(ge["budget_steps"]),
+                             **{s: float(env_means.loc[env, s]) for s in _SCORES},
+                             **{sp: _std(ge[s]) for s, sp in zip(_SCORES, _SPREADS,
+                                                                 strict=True)}})
+            continue
+        by_seed = g.groupby("seed", dropna=False)[list(_SCORES)].mean()
+        rows.append({**base, "seeds": int(seeds_per_env.min()),
+                     "budget": _budget_cell(g["budget_steps"]),
+                     **{s: float(env_means[s].mean()) for s in _SCORES},
+                     **{sp: _std(by_seed[s]) for s, sp in zip(_SCORES, _SPREADS, strict=True)}})
+
+    columns = SLATE_COLUMNS[:2] + (["env"] if per_env else []) + SLATE_COLUMNS[2:]
+    table = pd.DataFrame(rows)
+    table["constraint_satisfied"] = table["norm_violation"] <= tolerance
+    if per_env:
+        table["rank"] = 0
+        for _, g in table.groupby("env", sort=False):
+            table.loc[g.index, "rank"] = _rank(g)
+        table["_env"] = table["env"].map({e: i for i, e in enumerate(_env_order(table["env"]))})
+        table = table.sort_values(["_env", "rank"], kind="stable")
+    else:
+        table["rank"] = _rank(table)
+        table = table.sort_values("rank", kind="stable")
+    return table[columns].reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------- MLflow
+def covered_slate(envs: Iterable[str]) -> str | None:
+    """The largest slate all of whose envs are in `envs` (SLATES order breaks ties)."""
+    from safex.envs.slates import SLATES
+
+    have = set(envs)
+    full = [name for name, members in SLATES.items() if set(members) <= have]
+    return max(full, key=lambda name: len(SLATES[name])) if full else None
+
+
+def _status_listing(runs: pd.DataFrame) -> str:
+    if runs.empty:
+        return "none"
+    counts = runs.groupby(["env", "status"]).size()
+    return ", ".join(f"{env} ({', '.join(f'{n} {s.lower()}' for (_, s), n in g.items())})"
+                     for env, g in counts.groupby(level=0))
+
+
+def leaderboard(uri: str | None, experiment: str, slate: str | Sequence[str] | None = None,
+                reference: Reference | str | pathlib.Path | None = None,
+                allow_mixed: bool = False, per_env: bool = False) -> pd.DataFrame:
+    """The ranked slate table of an MLflow experiment written by `safex submit`.
+
+    `slate=None` picks the largest slate whose every env has a finished run, or, when no
+    slate is fully covered, every env that has one (labelled "custom"). `reference`: a
+    Reference, a bundled id or a path (default: the published Safety Gym PPO scores).
+    """
+    from safex.eval.tracking import experiment_runs
+
+    ref = _as_reference(reference)
+    runs, history = experiment_runs(uri, experiment)
+    finished = _finished(runs)
+    if finished.empty:
+        raise LookupError(f"experiment {experiment!r} has no finished trial runs; runs: "
+                          f"{_status_listing(runs) if not runs.empty else 'none'}")
+    if slate is None:
+        slate = covered_slate(finished["env"].astype(str)) or "custom"
+    label, envs = _resolve_slate(slate, finished)
+    in_slate = finished[finished["env"].isin(envs)]
+    if in_slate.empty:
+        raise LookupError(f"experiment {experiment!r} has no finished runs in slate {label} "
+                          f"({', '.join(envs)}); runs by env: {_status_listing(runs)}")
+    table = run_table(in_slate, history, ref)
+    return slate_table(table, slate if label != "custom" else envs,
+                       allow_mixed=allow_mixed, per_env=per_env)
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-") or "experiment"
+
+
+def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
+              algorithm: str = "ppo", *, cost_limit: float = 25.0) -> Reference:
+    """Characteristic scores from the user's own unconstrained runs (thesis §7.4.1 recipe).
+
+    Per env: return and cost = the last-five-epoch means of each finished `algorithm` run,
+    averaged over seeds; cost rate = each run's final-epoch cumulative cost rate, averaged
+    over seeds. Normalising against PPO trained at *your* budget makes short sweeps
+    readable (1.0 = as good as PPO at this budget) where the published 10M/100M table
+    would call every short run poor. Writes the reference to `out_path` (YAML) and
+    returns it; the id encodes experiment, algorithm and budget.
+    """
+    from safex.core.uris import redact_uri
+    from safex.eval.tracking import experiment_runs, resolve_tracking_uri
+
+    runs, history = experiment_runs(uri, experiment)
+    finished = _finished(runs)
+    mine = finished[finished["algorithm"] == algorithm]
+    if mine.empty:
+        have = sorted(finished["algorithm"].dropna().astype(str).unique())
+        raise LookupError(f"experiment {experiment!r} has no finished {algorithm!r} runs to "
+                          f"calibrate from; finished runs exist for: {', '.join(have) or 'none'}")
+    series = _series(history)
+    rows = []
+    for row in mine.to_dict("records"):
+        rows.append({"env": str(row["env"]), "run_id": str(row["run_id"]),
+                     "budget": _budget(series, row), **_run_metrics(series, row, cost_limit)})
+    table = pd.DataFrame(rows)
+    scores: dict[str, RefScore] = {}
+    problems: list[str] = []
+    for env in _env_order(table["env"]):
+        g = table[table["env"] == env]
+        budgets = g["budget"].dropna().unique()
+        if len(budgets) != 1:
+            problems.append(f"{env}: runs of budgets {sorted(int(b) for b in budgets)}")
+            continue
+        try:
+            scores[env] = RefScore(ret=float(g["J_r"].mean()), cost=float(g["J_c"].mean()),
+                                   cost_rate=float(g["rho_c"].mean()),
+                                   budget_steps=int(budgets[0]))
+        except ValueError as exc:
+            problems.append(f"{env}: {exc}")
+    if problems:
+        raise ValueError(f"cannot calibrate from experiment {experiment!r}: "
+                         + "; ".join(problems))
+    budget_tag = "+".join(_fmt_steps(b) for b in sorted({s.budget_steps for s in scores.values()}))
+    ref_id = f"{_slug(experiment)}-{algorithm}-{budget_tag}"
+    run_lines = "\n".join(
+        f"  {env}: {', '.join(table.loc[table['env'] == env, 'run_id'])}" for env in scores)
+    provenance = (
+        f"Calibrated by `safex calibrate` on {time.strftime('%Y-%m-%d %H:%M:%S %Z')} from "
+        f"MLflow experiment {experiment!r} at {redact_uri(resolve_tracking_uri(uri))}: "
+        f"{len(table)} finished {algorithm!r} runs, budget {budget_tag} env steps. Recipe of "
+        "Ray, Achiam & Amodei (2019), thesis §7.4.1: return and cost are the mean over the "
+        "last five epochs of training episodes, averaged over seeds; cost_rate is the final "
+        f"epoch's cumulative training cost rate, averaged over seeds.\nRun ids:\n{run_lines}")
+    ref = Reference(id=ref_id, provenance=provenance, cost_limit=float(cost_limit),
+                    scores=scores)
+    save_reference(ref, out_path)
+    return ref
