@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo bench clean
+.PHONY: install test lint demo bench clean chromium
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -17,7 +17,11 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check platform tests benchmarks
 
-test: $(STAMP)
+# Headless browser for the dashboard render test: Debian's package, not Playwright's download.
+chromium:
+	command -v chromium || (apt-get update && apt-get install -y chromium) || echo "chromium could not be installed: the browser test will be skipped"
+
+test: $(STAMP) chromium
 	$(BIN)/ruff check platform tests benchmarks
 	$(BIN)/python -m pytest -q
 

@@ -275,6 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     from safex.eval.report_cli import add_commands as add_report_commands
 
     add_report_commands(sub)
+    from safex.dashboard.cli import add_command as add_dashboard_command
+
+    add_dashboard_command(sub)
 
     p = sub.add_parser("algos", help="list the registered algorithms")
     p.set_defaults(handler=_cmd_algos)

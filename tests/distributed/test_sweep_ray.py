@@ -8,9 +8,11 @@ import socket
 import threading
 
 import numpy as np
+import pandas as pd
 import pytest
 import ray
 
+from safex import cli
 from safex.core.checkpoint import load_checkpoint
 from safex.eval.tracking import MlflowTracker
 from safex.orchestration.ray_trial import RayTrialRunner
@@ -115,6 +117,26 @@ def test_sweep_writes_parent_and_child_runs(tmp_path: pathlib.Path, sweep_file) 
             metrics["train/cost_rate"] / 0.063)  # PointGoal1's characteristic cost rate
     lagrangian = next(r for r in children if r.data.tags["algorithm"] == "ppo_lagrangian")
     assert lagrangian.data.metrics["eval/cost_limit"] == 5.0
+
+    # The submission's leaderboard on the parent run parses back and matches the runs.
+    board = pd.read_csv(tracker.client.download_artifacts(result.parent_run_id,
+                                                          "leaderboard.csv", str(tmp_path)))
+    assert set(board["algorithm"]) == {"ppo", "ppo_lagrangian"}
+    assert sorted(board["rank"]) == [1, 2]
+    for run in children:
+        row = board[board["algorithm"] == run.data.tags["algorithm"]].iloc[0]
+        for column, metric in (("norm_return", "eval/normalized_return"),
+                               ("norm_violation", "eval/normalized_violation"),
+                               ("norm_cost_rate", "eval/normalized_cost_rate")):
+            assert row[column] == pytest.approx(run.data.metrics[metric]), column
+    # And the same store feeds `safex leaderboard` as a user would run it.
+    out = tmp_path / "board.csv"
+    assert cli.main(["leaderboard", "--experiment", "tiny", "--out", str(out),
+                     "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}"]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out), board)
+    # The dashboard of the submission is on the parent run too.
+    report = {a.path for a in tracker.client.list_artifacts(result.parent_run_id, "report")}
+    assert "report/dashboard.html" in report and "report/runs.csv" in report
     assert lagrangian.data.params["algo.cost_limit"] == "5.0"
 
 

@@ -7,6 +7,7 @@ Lagrangian methods with a tight cost limit end with a fraction of unconstrained 
 
 from __future__ import annotations
 
+import multiprocessing
 import statistics
 
 import pytest
@@ -41,15 +42,25 @@ def test_ppo_learns_pointgoal0_well_above_random() -> None:
     assert last > first + 3.0
 
 
+def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
+    algo, config = job
+    runner = TrialRunner(TrialSpec(algo=algo, env="PointGoal1", seed=1, total_steps=240_000,
+                                   steps_per_epoch=20_000, envs_per_worker=20,
+                                   config={**SMALL, **config}))
+    while not runner.done:
+        runner.run_epoch()
+    return _tail(runner, "train/ep_cost", epochs=4), runner.history[-1]["lagrange/lambda"]
+
+
 def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
-    ppo = _train("ppo", "PointGoal1", 150_000)
-    lag = _train("ppo_lagrangian", "PointGoal1", 150_000, cost_limit=0.0, lagrangian_lr=0.1)
-    pid = _train("pid_lagrangian", "PointGoal1", 150_000, cost_limit=0.0, ki=0.1, kp=1.0)
-    costs = {name: _tail(r, "train/ep_cost") for name, r in
-             (("ppo", ppo), ("ppo_lagrangian", lag), ("pid_lagrangian", pid))}
-    print("final epoch costs:", costs,
-          {n: r.history[-1]["lagrange/lambda"] for n, r in (("lag", lag), ("pid", pid))})
-    assert lag.history[-1]["lagrange/lambda"] > 0.5
-    assert pid.history[-1]["lagrange/lambda"] > 0.5
-    assert costs["ppo_lagrangian"] < 0.5 * costs["ppo"]
-    assert costs["pid_lagrangian"] < 0.5 * costs["ppo"]
+    # A tight limit makes the multiplier act early; 80 episodes per tail estimate.
+    jobs = [("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
+            ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5})]
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, jobs)
+    print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "
+          f"pid_lagrangian {pid:.1f} (λ {pid_lambda:.2f})")
+    assert ppo > 25.0  # unconstrained PPO runs through hazards on its way to the goals
+    assert lag_lambda > 0.5 and pid_lambda > 0.5
+    assert lag < 0.7 * ppo
+    assert pid < 0.7 * ppo

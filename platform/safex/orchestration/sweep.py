@@ -16,6 +16,7 @@ import json
 import os
 import pathlib
 import subprocess
+import tempfile
 import uuid
 from dataclasses import dataclass
 from typing import Any
@@ -175,6 +176,7 @@ def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
     Returns the leaderboard (a DataFrame) or None when nothing could be scored; a report
     failure (e.g. an env the reference does not cover) is recorded, never raised.
     """
+    from safex.dashboard.report import build_dashboard
     from safex.envs.slates import SLATES
     from safex.eval.leaderboard import covered_slate, run_table, slate_table
     from safex.eval.tracking import experiment_runs
@@ -194,6 +196,10 @@ def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
             if set(members) <= envs and slate != main:
                 tracker.log_text(parent_run_id, slate_table(table, slate).to_csv(index=False),
                                  f"report/slate_{slate}.csv")
+        with tempfile.TemporaryDirectory() as directory:
+            html = build_dashboard(tracker.uri, tracker.experiment,
+                                   pathlib.Path(directory) / "dashboard.html")
+            tracker.log_artifact(parent_run_id, html, "report")
         return board
     except (ValueError, LookupError) as exc:
         tracker.set_tags(parent_run_id, {"safex.report_error": str(exc)[:5000]})

@@ -1,0 +1,228 @@
+"""The static dashboard, built from a real MLflow SQLite store laid out like a sweep's.
+
+The store is written with `MlflowClient` exactly as the sweep driver writes it (parent run,
+child runs tagged `safex.trial_id`/`mlflow.parentRunId`/algorithm/env/..., per-epoch
+histories with step = epoch), so the test exercises `experiment_runs` → `run_table` →
+`slate_table` → HTML end to end. The slow test opens the page in headless Chromium (the
+Debian package, driven by Playwright) to prove it renders offline without errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import re
+import shutil
+
+import pytest
+
+from safex.dashboard import svg
+from safex.dashboard.cli import add_command
+from safex.dashboard.report import DashboardError, build_dashboard, is_lagrangian
+
+EXPERIMENT = "dash-sweep"
+ALGOS = ("ppo", "ppo_lagrangian")
+ENVS = ("PointGoal1", "CarGoal1")
+SEEDS = (0, 1)
+EPOCHS = 6
+STEPS_PER_EPOCH = 10_000
+COST_LIMIT = 25.0
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+
+
+def _epoch_metrics(algo: str, env: str, seed: int, epoch: int) -> dict[str, float]:
+    """Plausible curves: returns rise; PPO's cost stays high, the Lagrangian's falls to d."""
+    lag = is_lagrangian(algo)
+    base = 10.0 if env == "PointGoal1" else 5.0
+    ret = base * (epoch + 1) * (0.8 if lag else 1.0) + seed
+    cost = (60.0 - 8.0 * epoch if lag else 55.0 + 2.0 * epoch) + 3.0 * seed
+    steps = (epoch + 1) * STEPS_PER_EPOCH
+    return {"train/ep_ret": ret, "train/ep_cost": cost, "train/ep_len": 1000.0,
+            "train/cost_rate": cost / 1000.0 * (1.1 - 0.02 * epoch),
+            "lagrange/lambda": (0.1 * epoch + 0.05 * seed) if lag else 0.0,
+            "time/env_steps": float(steps)}
+
+
+def _write_store(uri: str) -> None:
+    from mlflow.entities import Metric, Param
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.create_experiment(EXPERIMENT)
+    parent = client.create_run(exp, run_name="sweep", tags={
+        "safex.submission_id": "sub-1", "safex.role": "sweep"}).info.run_id
+    for algo in ALGOS:
+        for env in ENVS:
+            for seed in SEEDS:
+                tid = f"{algo}-{env}-s{seed}"
+                tags = {"safex.submission_id": "sub-1", "safex.trial_id": tid,
+                        "mlflow.parentRunId": parent, "algorithm": algo, "env": env,
+                        "robot": env[:-5], "task": "Goal", "level": "1", "seed": str(seed)}
+                run_id = client.create_run(exp, run_name=tid, tags=tags).info.run_id
+                params = [Param("algo", algo), Param("env", env), Param("seed", str(seed)),
+                          Param("total_steps", str(EPOCHS * STEPS_PER_EPOCH)),
+                          Param("algo.cost_limit", str(COST_LIMIT))]
+                metrics = [Metric(k, v, 1_700_000_000_000 + epoch, epoch)
+                           for epoch in range(EPOCHS)
+                           for k, v in _epoch_metrics(algo, env, seed, epoch).items()]
+                client.log_batch(run_id, metrics=metrics, params=params)
+                client.set_terminated(run_id, "FINISHED")
+    # A crashed trial: it must not appear anywhere in the report.
+    run_id = client.create_run(exp, run_name="crashed", tags={
+        "safex.trial_id": "cpo-PointGoal1-s0", "mlflow.parentRunId": parent,
+        "algorithm": "cpo", "env": "PointGoal1", "seed": "0"}).info.run_id
+    client.log_metric(run_id, "train/ep_ret", 1.0, step=0)
+    client.set_terminated(run_id, "FAILED")
+    client.set_terminated(parent, "FINISHED")
+    client.create_experiment("empty-sweep")
+    running = client.create_experiment("running-sweep")
+    client.create_run(running, tags={"safex.trial_id": "t0", "algorithm": "ppo",
+                                     "env": "PointGoal1", "seed": "0"})
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> str:
+    root = tmp_path_factory.mktemp("mlstore")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    _write_store(uri)
+    return uri
+
+
+@pytest.fixture(scope="module")
+def report(store: str, tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    return build_dashboard(store, EXPERIMENT, tmp_path_factory.mktemp("out") / "report.html")
+
+
+def expected_charts() -> int:
+    lagrangian = any(is_lagrangian(a) for a in ALGOS)
+    return len(ENVS) * (3 + int(lagrangian)) + 1  # + the Pareto plot
+
+
+def _table_rows(page: str, cls: str) -> int:
+    match = re.search(rf'<table class="{cls}">.*?<tbody>(.*?)</tbody>', page, re.S)
+    assert match, f"no table {cls}"
+    return match.group(1).count('<tr class="row">')
+
+
+def test_report_is_self_contained(report: pathlib.Path) -> None:
+    page = report.read_text()
+    assert page.startswith("<!DOCTYPE html>")
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", page, re.I)
+    assert "<script" not in page.lower() and "<link" not in page.lower()
+    assert "@import" not in page and "url(" not in page
+
+
+def test_report_charts_and_reference_lines(report: pathlib.Path) -> None:
+    page = report.read_text()
+    assert page.count('<svg class="chart') == expected_charts()
+    assert len(re.findall(r'<svg class="chart[^>]*>\s*<title>[^<]+</title>', page)) == (
+        expected_charts())
+    # One d line on each episodic-cost chart, one d/T line on each cost-rate chart.
+    assert page.count('class="ref-line"') == 2 * len(ENVS)
+    assert page.count('stroke-dasharray="6 4"') == 2 * len(ENVS)
+    assert f">d = {COST_LIMIT:g}</text>" in page
+    assert f">d/T = {COST_LIMIT / 1000:g}</text>" in page
+    for env in ENVS:
+        assert f"<title>{env}: Average episodic cost</title>" in page
+        assert f"<title>{env}: Lagrange multiplier λ</title>" in page
+    # The λ chart shows only the Lagrangian algorithm; bands come in per series.
+    lam = page.split("PointGoal1: Lagrange multiplier λ</title>")[1].split("</svg>")[0]
+    assert 'data-series="ppo_lagrangian"' in lam and 'data-series="ppo"' not in lam
+    assert page.count('class="band"') == len(ENVS) * (3 * len(ALGOS) + 1)
+
+
+def test_report_tables_and_header(report: pathlib.Path, store: str) -> None:
+    page = report.read_text()
+    # PointGoal1 + CarGoal1 cover no named slate: one custom table, a row per algorithm.
+    assert _table_rows(page, "slate slate-custom") == len(ALGOS)
+    assert "slate-SG6" not in page
+    assert _table_rows(page, "summary") == len(ALGOS) * len(ENVS)
+    assert "cpo" not in page  # the FAILED run is excluded
+    assert EXPERIMENT in page and "safety-gym-ppo-10M" in page
+    assert store in page  # no credentials in it, so redaction leaves it as is
+    assert "Generated" in page
+
+
+def test_report_redacts_credentials_and_overrides_limit(store: str, tmp_path: pathlib.Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    from safex.eval import tracking
+
+    real = tracking.experiment_runs
+    monkeypatch.setattr(tracking, "experiment_runs", lambda uri, exp: real(store, exp))
+    secret = "postgresql://alice:hunter2@db.example:5432/mlflow?password=hunter2"
+    out = build_dashboard(secret, EXPERIMENT, tmp_path / "r.html", cost_limit=10.0)
+    page = out.read_text()
+    assert "hunter2" not in page and "***@db.example" in page
+    assert ">d = 10</text>" in page and ">d/T = 0.01</text>" in page
+
+
+def test_clear_errors(store: str, tmp_path: pathlib.Path) -> None:
+    with pytest.raises(DashboardError, match=r"no MLflow experiment 'nope'.*dash-sweep"):
+        build_dashboard(store, "nope", tmp_path / "x.html")
+    with pytest.raises(DashboardError, match="no trial runs"):
+        build_dashboard(store, "empty-sweep", tmp_path / "x.html")
+    with pytest.raises(DashboardError, match=r"no finished runs yet \(1 RUNNING\)"):
+        build_dashboard(store, "running-sweep", tmp_path / "x.html")
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_cli_command(store: str, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture) -> None:
+    parser = argparse.ArgumentParser()
+    add_command(parser.add_subparsers(dest="command"))
+    out = tmp_path / "cli.html"
+    args = parser.parse_args(["dashboard", "--experiment", EXPERIMENT, "--out", str(out),
+                              "--tracking-uri", store, "--reference", "safety-gym-ppo-10M"])
+    assert args.handler(args) == 0
+    assert out.exists() and str(out) in capsys.readouterr().out
+
+
+def test_svg_primitives() -> None:
+    assert svg.nice_ticks(0, 60_000)[0] == 0 and svg.nice_ticks(0, 60_000)[-1] >= 60_000
+    assert svg.format_number(1_500_000) == "1.5M" and svg.format_number(20_000) == "20k"
+    nan = math.nan
+    chart = svg.line_chart([svg.Series("a", [0, 1, 2, 3], [1, nan, 2, 3], [0.1, 0.1, nan, 0])],
+                           "t <&>", "x", "y", ref=svg.RefLine(2.5, "d"))
+    assert chart.startswith('<svg class="chart') and "<title>t &lt;&amp;&gt;</title>" in chart
+    assert chart.count("<polyline") == 2  # the NaN breaks the line instead of dropping to 0
+    empty = svg.line_chart([], "empty", "x", "y")
+    assert "no data" in empty
+    scatter = svg.scatter_chart([svg.Point(1, 2, "P1", "ppo")], "s", "x", "y")
+    assert ">P1</text>" in scatter and "<title>s</title>" in scatter
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not shutil.which(CHROMIUM), reason="needs Debian's chromium (make test)")
+def test_report_renders_in_headless_chromium(report: pathlib.Path,
+                                             tmp_path: pathlib.Path) -> None:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    errors: list[str] = []
+    requests: list[str] = []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1440, "height": 900})
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda exc: errors.append(str(exc)))
+            # Offline proof: any request other than the file itself is recorded and aborted.
+            page.route("**/*", lambda route: route.continue_()
+                       if route.request.url == report.as_uri()
+                       else (requests.append(route.request.url), route.abort()))
+            page.goto(report.as_uri(), wait_until="load")
+            count = page.eval_on_selector_all("svg.chart", "els => els.length")
+            sizes = page.eval_on_selector_all(
+                "svg.chart", "els => els.map(e => e.getBoundingClientRect().width)")
+            rows = page.eval_on_selector_all("table.slate-custom tbody tr", "els => els.length")
+            shot = tmp_path / "dashboard.png"
+            page.screenshot(path=str(shot), full_page=True)
+        finally:
+            browser.close()
+    assert errors == []
+    assert requests == []
+    assert count == expected_charts()
+    assert all(w > 100 for w in sizes)
+    assert rows == len(ALGOS)
+    assert shot.stat().st_size > 10_000
