@@ -64,8 +64,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
     spec = TrialSpec(algo=args.algo, env=args.env, seed=args.seed, total_steps=args.steps,
                      steps_per_epoch=args.steps_per_epoch, num_workers=1,
                      envs_per_worker=args.num_envs, config=_parse_overrides(args.set))
+    from safex.algorithms.base import NonFiniteLossError
+
     out = pathlib.Path(args.out or f"runs/{spec.algo}-{spec.env}-s{spec.seed}")
-    train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every)
+    try:
+        train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every)
+    except NonFiniteLossError as exc:
+        stats = ", ".join(f"{k}={v:.4g}" for k, v in sorted(exc.stats.items()))
+        print(f"safex train: stopped: {exc}\n  update stats of that epoch: {stats}\n"
+              f"  checkpoints written before this epoch are kept in {out}", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -128,3 +128,20 @@ def test_bad_trial_specs_fail_before_any_work() -> None:
         TrialSpec(algo="ppo", env="PointGoal9")
     with pytest.raises(ValueError, match="total_steps must be a positive"):
         TrialSpec(algo="ppo", env="PointGoal1", total_steps=0)
+
+
+def test_nan_loss_stops_the_run_with_that_epochs_stats(tmp_path) -> None:
+    from safex import cli
+    from safex.algorithms.base import NonFiniteLossError
+
+    runner = TrialRunner(_spec(algo="ppo", config={"hidden_sizes": (8,), "pi_lr": 1e12}))
+    with pytest.raises(NonFiniteLossError) as info:
+        while not runner.done:
+            runner.run_epoch()
+    assert info.value.stats["epoch"] == float(runner.learner.epoch)
+    assert any(np.isnan(v) for v in info.value.stats.values())
+    # The CLI reports it and exits non-zero instead of carrying on.
+    code = cli.main(["train", "--algo", "ppo", "--env", "PointGoal0", "--steps", "2000",
+                     "--steps-per-epoch", "1000", "--num-envs", "2", "--set", "pi_lr=1e12",
+                     "--set", "hidden_sizes=[8]", "--out", str(tmp_path / "run")])
+    assert code == 3

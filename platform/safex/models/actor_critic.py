@@ -66,7 +66,7 @@ class GaussianActor(nn.Module):
         return self.mean_net(obs)
 
     def distribution(self, obs: Tensor) -> Normal:
-        return Normal(self.mean_net(obs), self.log_std.exp())
+        return Normal(self.mean_net(obs), self.log_std.exp(), validate_args=False)
 
     def log_prob(self, obs: Tensor, act: Tensor) -> Tensor:
         """log π(a|s), summed over action dimensions → shape (B,)."""
