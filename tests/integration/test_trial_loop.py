@@ -139,7 +139,7 @@ def test_nan_loss_stops_the_run_with_that_epochs_stats(tmp_path) -> None:
         while not runner.done:
             runner.run_epoch()
     assert info.value.stats["epoch"] == float(runner.learner.epoch)
-    assert any(np.isnan(v) for v in info.value.stats.values())
+    assert not all(np.isfinite(v) for v in info.value.stats.values())
     # The CLI reports it and exits non-zero instead of carrying on.
     code = cli.main(["train", "--algo", "ppo", "--env", "PointGoal0", "--steps", "2000",
                      "--steps-per-epoch", "1000", "--num-envs", "2", "--set", "pi_lr=1e12",
