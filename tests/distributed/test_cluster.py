@@ -71,7 +71,9 @@ def test_killed_driver_resumes_without_duplicates(tmp_path: pathlib.Path) -> Non
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:
-            if (tmp_path / "mlflow.db").exists():
+            # submission.json is written after the driver created the store and parent run;
+            # opening the store earlier would race its schema migration.
+            if list((tmp_path / "runs" / "crash").glob("*/submission.json")):
                 logged = _epochs_logged(_tracker(tmp_path, "crash"))
                 if logged and max(len(v) for v in logged.values()) >= 2:
                     break

@@ -57,6 +57,14 @@ class MlflowCallback(tune.Callback):
         self.evaluations: dict[Any, tuple[str, str]] = {}  # ref -> (trial id, run id)
         self.reports: dict[str, Any] = {}
 
+    def __getstate__(self) -> dict[str, Any]:
+        # Tune pickles callbacks into the experiment directory. Actor handles and object
+        # refs die with the cluster, so they are not kept; a resumed driver installs a
+        # fresh callback with a live evaluator anyway.
+        state = self.__dict__.copy()
+        state.update(evaluator=None, evaluations={}, reports={}, pending=defaultdict(list))
+        return state
+
     def _run(self, trial: Any) -> str:
         tid = safex_trial_id(trial)
         if tid in self.run_ids:
