@@ -171,11 +171,12 @@ class PIDLagrangianConfig(PPOConfig):
     cost_limit: float = Field(25.0, ge=0.0)
     """Cost limit d on the mean undiscounted episodic cost; 25 as in Safety Gym (§7.4.2)."""
 
-    kp: float = Field(0.1, ge=0.0)
-    """Proportional gain K_P; 0.1 as in the PointGoal1, d = 25 runs of Fig. 8.9."""
+    kp: float = Field(0.25, ge=0.0)
+    """Proportional gain K_P; 0.25, the PI setting of Fig. 8.4 that damps overshoot."""
 
-    ki: float = Field(1e-3, ge=0.0)
-    """Integral gain K_I; 1e-3, the 'moderate' value of Figs. 8.7, 8.9 and 8.17."""
+    ki: float = Field(0.01, ge=0.0)
+    """Integral gain K_I; 0.01, ppo_lagrangian's rate, so the default PID is that method
+    plus proportional damping (the thesis's comparison). Fig. 8.6 sweeps 1e-3 to 1e-1."""
 
     kd: float = Field(0.0, ge=0.0)
     """Derivative gain K_D; 0 (PI control, the thesis's main recommendation)."""
@@ -183,14 +184,17 @@ class PIDLagrangianConfig(PPOConfig):
     d_delay: int = Field(15, ge=1)
     """Delay n of the derivative difference S_k − S_{k−n} (Table 8.1: 15)."""
 
-    ema_alpha_p: float = Field(0.95, ge=0.0, lt=1.0)
-    """EMA coefficient smoothing the proportional error (Table 8.1: 0.95)."""
+    ema_alpha_p: float = Field(0.5, ge=0.0, lt=1.0)
+    """EMA coefficient smoothing the proportional error. Table 8.1's 0.95 suits its ~7,500
+    iterations of 13k steps; at the Safety Gym batch of 30k (34 iterations per 1M steps)
+    it would delay the P term by ~20 iterations, so 0.5 (about two) is the default."""
 
     ema_alpha_d: float = Field(0.9, ge=0.0, lt=1.0)
     """EMA coefficient smoothing J_C for the derivative (Table 8.1: 0.9)."""
 
-    cost_scale: float = Field(0.1, gt=0.0)
-    """Multiplies the cost term of the policy objective, not J_C (Table 8.1: 1/10)."""
+    cost_scale: float = Field(1.0, gt=0.0)
+    """Multiplies the cost term of the policy objective, not J_C. 1 keeps λ on the same
+    scale as ppo_lagrangian's; Table 8.1 used 1/10 (set 0.1 to reproduce it)."""
 
     use_beta_grad: bool = False
     """Scale the cost objective by β∇ = ‖∇L‖/‖∇L_C‖ (§8.7); off, as Table 8.1's β̂ = 1."""
