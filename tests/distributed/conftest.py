@@ -48,5 +48,6 @@ budget: {{total_steps: 3000, steps_per_epoch: 1000}}
 resources: {{rollout_workers: 1, envs_per_worker: 2, worker_cpus: 0.5, learner_cpus: 0.5,
             max_concurrent_trials: 2, max_failures: 0}}
 tracking: {{uri: "sqlite:///{db}"}}
+evaluation: {{cost_limit: 5, episodes: 10}}   # one limit for the whole slate
 checkpoint_every: 1
 """
