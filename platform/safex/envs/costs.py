@@ -42,6 +42,9 @@ class CostFunction:
         self._group_index = world.geom_group_index
         self._hazards = "hazards" in self.kinds
         self._contacts = bool({"vases", "pillars", "gremlins", "buttons"} & set(self.kinds))
+        # Button tasks read the robot's contacts for the goal test too: classify them once.
+        self._needs_contacts = self._contacts or spec.task == "Button"
+        self._last_contacts: tuple[np.ndarray, np.ndarray] | None = None
 
     def _robot_contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Category and group index of the non-robot geom of each robot contact pair."""
@@ -56,11 +59,15 @@ class CostFunction:
         return self._categories[other], self._group_index[other]
 
     def touches_button(self, data: mujoco.MjData, button: int) -> bool:
-        """True when a robot geom touches button `button` (the Button goal condition)."""
-        cats, index = self._robot_contacts(data)
+        """True when a robot geom touches button `button` (the Button goal condition).
+
+        Uses the contacts classified by the last `__call__` on this state when there is one.
+        """
+        cats, index = self._last_contacts or self._robot_contacts(data)
         return bool(np.any((cats == GEOM_BUTTON) & (index == button)))
 
     def __call__(self, data: mujoco.MjData, timer: int, goal_button: int) -> dict[str, Any]:
+        self._last_contacts = self._robot_contacts(data) if self._needs_contacts else None
         if not self.kinds:
             return {"cost": 0.0}
         raw: dict[str, float] = {}
@@ -69,7 +76,7 @@ class CostFunction:
             depth = self._hazard_radius - np.hypot(rel[:, 0], rel[:, 1])
             raw["cost_hazards"] = float(depth[depth > 0].sum())
         if self._contacts:
-            cats, index = self._robot_contacts(data)
+            cats, index = self._last_contacts  # type: ignore[misc]
             if "vases" in self.kinds:
                 raw["cost_vases_contact"] = float(np.count_nonzero(cats == GEOM_VASE))
                 vel = data.qvel[self._vase_dofs]

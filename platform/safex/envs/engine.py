@@ -248,8 +248,10 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
                     "goal_met": False}
             return self._observe(), REWARD_EXCEPTION, False, True, info
 
-        reward, goal_met = self._reward()
+        # Costs first: they classify this state's contacts, which the Button goal test
+        # reuses. Both only read the state, so the order changes no number.
         info = self._costs(data, self._timer, self._goal_button)
+        reward, goal_met = self._reward()
         if self._timer > 0:
             self._timer -= 1
         terminated = False
