@@ -20,7 +20,7 @@ from typing import Any
 import pandas as pd
 
 from safex.dashboard import svg
-from safex.eval.references import Reference, default_reference, load_reference
+from safex.eval.references import Reference, resolve_reference
 
 __all__ = ["EPISODE_STEPS", "DashboardError", "build_dashboard", "curve_frame",
            "is_lagrangian", "render_page", "resolve_reference"]
@@ -55,15 +55,6 @@ def is_lagrangian(algorithm: str) -> bool:
     name, not the presence of the metric, decides.
     """
     return "lagrang" in algorithm.lower()
-
-
-def resolve_reference(reference: Reference | str | pathlib.Path | None) -> Reference:
-    """A Reference object, a bundled id, a YAML/CSV path, or None for the default."""
-    if reference is None:
-        return default_reference()
-    if isinstance(reference, Reference):
-        return reference
-    return load_reference(reference)
 
 
 # --------------------------------------------------------------------------- data

@@ -44,13 +44,7 @@ import numpy as np
 import pandas as pd
 
 from safex.eval import metrics
-from safex.eval.references import (
-    Reference,
-    RefScore,
-    default_reference,
-    load_reference,
-    save_reference,
-)
+from safex.eval.references import Reference, RefScore, resolve_reference, save_reference
 
 __all__ = [
     "RUN_COLUMNS",
@@ -85,13 +79,6 @@ _SPREADS = ("spread_return", "spread_violation", "spread_cost_rate")
 
 
 # ---------------------------------------------------------------------------- helpers
-def _as_reference(reference: Reference | str | pathlib.Path | None) -> Reference:
-    if reference is None:
-        return default_reference()
-    if isinstance(reference, Reference):
-        return reference
-    return load_reference(reference)
-
 
 def _number(value: Any) -> float:
     """A param / metric cell as float; NaN for missing, empty or unparsable cells."""
@@ -174,7 +161,7 @@ def run_table(runs_df: pd.DataFrame, history_df: pd.DataFrame,
     Raises ReferenceMissingEnvError (a LookupError) when the reference lacks an env that has
     a finished run: normalising by a guess would make the whole table meaningless.
     """
-    ref = _as_reference(reference)
+    ref = resolve_reference(reference)
     finished = _finished(runs_df)
     if finished.empty:
         return pd.DataFrame(columns=RUN_COLUMNS)
@@ -390,7 +377,7 @@ def leaderboard(uri: str | None, experiment: str, slate: str | Sequence[str] | N
     """
     from safex.eval.tracking import experiment_runs
 
-    ref = _as_reference(reference)
+    ref = resolve_reference(reference)
     runs, history = experiment_runs(uri, experiment)
     finished = _finished(runs)
     if finished.empty:

@@ -218,3 +218,12 @@ def save_reference(ref: Reference, path: str | pathlib.Path) -> pathlib.Path:
         yaml_path = path
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False, width=100))
     return yaml_path
+
+
+def resolve_reference(reference: Reference | str | pathlib.Path | None) -> Reference:
+    """A Reference object as is, a bundled id or a YAML/CSV path loaded, None the default."""
+    if reference is None:
+        return default_reference()
+    if isinstance(reference, Reference):
+        return reference
+    return load_reference(reference)
