@@ -72,6 +72,9 @@ def init_local_ray(num_cpus: int | None = None, dashboard: bool = False) -> None
 
     os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     ray_constants.ENABLE_RAY_CLUSTER = False
+    # Ray renices its workers by default; on a laptop our workers *are* the workload.
+    # Measured (benchmarks/end_to_end.py, 2 cores): Ray overhead 23% -> -2.5%.
+    os.environ.setdefault("RAY_worker_niceness", "0")
     # address="local": always a fresh embedded instance, never a `ray start` cluster nearby.
     ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),
              include_dashboard=dashboard, dashboard_host="127.0.0.1",
