@@ -10,7 +10,6 @@ that range, so they are held out by construction.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,15 +19,9 @@ from safex.core.checkpoint import to_numpy
 from safex.core.normalizer import RunningMeanStd
 from safex.core.types import EpisodeStats
 from safex.envs.vector import SafexVectorEnv
-from safex.models import build_models
+from safex.models import ModelShape, build_models
 
 EVAL_SEED_BASE = 2**32
-
-
-@dataclass(frozen=True)
-class _Shape:
-    hidden_sizes: tuple[int, ...]
-    activation: str
 
 
 def eval_seeds(episodes: int) -> list[int]:
@@ -48,7 +41,7 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
     obs, _ = envs.reset(seed=[int(s) for s in seeds])
     obs_dim = int(learner_state["obs_dim"])
     models = build_models(obs_dim, int(learner_state["act_dim"]),
-                          _Shape(tuple(config["hidden_sizes"]), str(config["activation"])))
+                          ModelShape(tuple(config["hidden_sizes"]), str(config["activation"])))
     models.load_state_dict(learner_state["models"])
     models.eval()
     stats = RunningMeanStd(obs_dim)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -95,6 +96,15 @@ class ActorCritic(nn.Module):
         self.actor = actor
         self.reward_critic = reward_critic
         self.cost_critic = cost_critic
+
+
+@dataclass(frozen=True)
+class ModelShape:
+    """The architecture fields `build_models` reads, for callers without an algorithm
+    config (rollout workers, evaluation): the weights arrive later."""
+
+    hidden_sizes: tuple[int, ...]
+    activation: str
 
 
 def build_models(obs_dim: int, act_dim: int, config: Any) -> ActorCritic:

@@ -8,7 +8,6 @@ statistics they were trained with) arrive through `set_weights` once per epoch.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,15 +17,7 @@ from safex.core.checkpoint import to_numpy
 from safex.core.normalizer import RunningMeanStd
 from safex.core.types import EpisodeStats, Trajectory
 from safex.envs.vector import SafexVectorEnv
-from safex.models import build_models
-
-
-@dataclass(frozen=True)
-class ModelShape:
-    """The architecture fields `build_models` reads; weights arrive later."""
-
-    hidden_sizes: tuple[int, ...]
-    activation: str
+from safex.models import ModelShape, build_models
 
 
 class RolloutWorker:
