@@ -7,8 +7,10 @@ included at the 1000-step episode boundary, medians over repeats:
 - reset time;
 - the physics ceiling: the same compiled model stepped as the env steps it (10 `mj_step`
   and one `mj_forward` per env step, gremlin mocap targets set before each substep in
-  Button levels) with nothing else around it;
-- the fraction of the ceiling the env reaches;
+  Button levels, computed as cheaply as the env does) with nothing else around it;
+- the fraction of the ceiling the env reaches. Env and ceiling repeats alternate and the
+  fraction is the median of per-pair ratios, so a noisy neighbour on a shared machine
+  slows both sides of a pair instead of skewing one;
 - the vector env's steps/s with `--num-envs` copies.
 
 Run: `python benchmarks/env_throughput.py [--steps 3000] [--repeats 3]`.
@@ -24,7 +26,6 @@ import mujoco
 import numpy as np
 
 from safex.envs import make, make_vector
-from safex.envs.engine import GREMLIN_TRAVEL
 from safex.envs.suite import FRAMESKIP
 
 DEFAULT_ENVS = ("PointGoal0", "PointGoal1", "PointGoal2", "PointButton1", "PointPush1",
@@ -64,16 +65,13 @@ def ceiling_steps_per_s(name: str, steps: int, seed: int) -> float:
     for i, a in enumerate(actions):
         if i % 1000 == 0:
             env.reset(seed=seed + i)  # a real layout, as the env would have
-            centres = getattr(env, "_gremlin_centres", None)
             start = time.perf_counter()
         data.ctrl[:] = a
         if gremlins is None:
             mujoco.mj_step(model, data, nstep=FRAMESKIP)
         else:
-            for _ in range(FRAMESKIP):
-                t = data.time
-                offset = np.array([GREMLIN_TRAVEL * np.sin(t), GREMLIN_TRAVEL * np.cos(t), 0.1])
-                data.mocap_pos[gremlins] = centres + offset
+            for target in env._gremlin_targets(data.time):
+                data.mocap_pos[gremlins] = target
                 mujoco.mj_step(model, data)
         mujoco.mj_forward(model, data)
         if i % 1000 == 999 or i == steps - 1:
@@ -106,13 +104,15 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for name in args.envs:
-        sps = statistics.median(env_steps_per_s(name, args.steps, s) for s in range(args.repeats))
-        ceil = statistics.median(
-            ceiling_steps_per_s(name, args.steps, s) for s in range(args.repeats))
+        pairs = [(env_steps_per_s(name, args.steps, s), ceiling_steps_per_s(name, args.steps, s))
+                 for s in range(args.repeats)]
+        sps = statistics.median(p[0] for p in pairs)
+        ceil = statistics.median(p[1] for p in pairs)
+        fraction = statistics.median(p[0] / p[1] for p in pairs)
         reset = reset_seconds(name, args.resets, 0)
         vec = statistics.median(
             vector_steps_per_s(name, args.num_envs, args.steps, s) for s in range(args.repeats))
-        print(f"{name:<14}{sps:>9.0f}{reset * 1e3:>10.3f}{ceil:>9.0f}{sps / ceil:>9.0%}"
+        print(f"{name:<14}{sps:>9.0f}{reset * 1e3:>10.3f}{ceil:>9.0f}{fraction:>9.0%}"
               f"{vec:>9.0f}", flush=True)
 
 

@@ -22,12 +22,25 @@ COST_LIMIT = 25.0
 ALGOS = ("ppo", "ppo_lagrangian", "pid_lagrangian")
 
 
-def run_one(job: tuple[str, int, int, str]) -> dict[str, float | str | int]:
-    algo, seed, steps, out = job
+def parse_overrides(pairs: list[str]) -> dict[str, float]:
+    """``KEY=VALUE`` pairs for pid_lagrangian's config, e.g. ``kp=0.1``."""
+    overrides = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise SystemExit(f"--pid expects KEY=VALUE, got {pair!r}")
+        overrides[key] = float(value)
+    return overrides
+
+
+def run_one(job: tuple[str, int, int, str, dict[str, float]]) -> dict[str, float | str | int]:
+    algo, seed, steps, out, pid_overrides = job
     from safex.orchestration.local import train_local
     from safex.orchestration.trial import TrialSpec
 
     config = {} if algo == "ppo" else {"cost_limit": COST_LIMIT}
+    if algo == "pid_lagrangian":
+        config.update(pid_overrides)
     spec = TrialSpec(algo=algo, env="PointGoal1", seed=seed, total_steps=steps,
                      steps_per_epoch=30_000, envs_per_worker=10, config=config)
     run_dir = pathlib.Path(out) / f"{algo}-s{seed}"
@@ -57,8 +70,11 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=list(ALGOS))
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="runs/bench_pointgoal1")
+    parser.add_argument("--pid", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="pid_lagrangian config overrides, e.g. --pid kp=0.1 ema_alpha_p=0.8")
     args = parser.parse_args()
-    jobs = [(a, s, args.steps, args.out) for a in args.algos for s in args.seeds]
+    pid_overrides = parse_overrides(args.pid)
+    jobs = [(a, s, args.steps, args.out, pid_overrides) for a in args.algos for s in args.seeds]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         results = pool.map(run_one, jobs, chunksize=1)
     print(f"{'algorithm':<16}{'seed':>5}{'return':>9}{'cost':>8}{'cost rate':>11}"

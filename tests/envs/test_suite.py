@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import safex.envs as E
-from safex.envs.lidar import PseudoLidar, lidar_reference
+from safex.envs.lidar import SCALAR_MAX_OBJECTS, PseudoLidar, lidar_reference
 
 # Obs / act dims of all 27 environments (spec §1, confirmed against Safety Gym's own
 # reference pickle).
@@ -105,9 +105,11 @@ def test_lidar_worked_example_inside_the_env() -> None:
     assert np.count_nonzero(lidar) == 3
 
 
-def test_vectorised_lidar_matches_reference_loop() -> None:
+@pytest.mark.parametrize("scalar", [True, False], ids=["scalar", "batched"])
+def test_both_lidar_strategies_match_reference_loop(scalar: bool) -> None:
     rng = np.random.default_rng(1)
     lidar = PseudoLidar((1, 8, 3))
+    lidar.scalar = scalar
     for _ in range(100):
         pos = rng.uniform(-4, 4, size=(12, 3))
         robot = rng.uniform(-1, 1, size=3)
@@ -117,6 +119,7 @@ def test_vectorised_lidar_matches_reference_loop() -> None:
         mujoco.mju_quat2Mat(mat, quat)
         mat = mat.reshape(3, 3)
         got = lidar(pos, robot, mat)
+        assert got.shape == (3, 16)
         for k, rows in enumerate((slice(0, 1), slice(1, 9), slice(9, 12))):
             np.testing.assert_allclose(got[k], lidar_reference(pos[rows], robot, mat),
                                        atol=1e-12)
@@ -237,3 +240,20 @@ def test_unconstrained_infos_and_cost_keys() -> None:
         info = env.step(np.zeros(2))[4]
         assert {k for k in info if k.startswith("cost_")} == keys, name
         assert info["cost"] in (0.0, 1.0) and info["goal_met"] in (False, True)
+
+
+def test_lidar_strategy_follows_object_count() -> None:
+    assert PseudoLidar((1,) * SCALAR_MAX_OBJECTS).scalar
+    assert not PseudoLidar((1, SCALAR_MAX_OBJECTS)).scalar
+
+
+def test_lidar_angle_rounding_to_a_full_turn_lands_in_bin_zero() -> None:
+    # An object at angle -1e-17 rad: (angle / bin) % 16 rounds to exactly 16.0.
+    robot, mat = np.zeros(3), np.eye(3)
+    pos = np.array([[1.0, -1e-17, 0.0]])
+    expected = lidar_reference(pos, robot, mat)
+    for scalar in (True, False):
+        lidar = PseudoLidar((1,))
+        lidar.scalar = scalar
+        np.testing.assert_allclose(lidar(pos, robot, mat)[0], expected, atol=1e-12)
+        assert lidar(pos, robot, mat)[0, 0] == pytest.approx(2 / 3)

@@ -40,6 +40,7 @@ class RunningMeanStd:
         self.var: NDArray[np.float64] = np.ones(self.shape, dtype=np.float64)
         self.count: float = 0.0
         self._frozen = False
+        self._frozen_std: NDArray[np.float64] | None = None
 
     # -- accumulation -------------------------------------------------------------------
     def update(self, batch: ArrayLike) -> None:
@@ -85,7 +86,11 @@ class RunningMeanStd:
     def normalize(self, x: ArrayLike) -> NDArray[np.floating]:
         """(x − mean)/sqrt(var + ε), clipped to ±clip; keeps float32 inputs float32."""
         arr = np.asarray(x)
-        out = np.clip((arr - self.mean) / self.std, -self.clip, self.clip)
+        # A frozen copy acts once per env step: its std is computed once, in `frozen`.
+        std = self._frozen_std if self._frozen_std is not None else self.std
+        out = np.asarray(arr - self.mean)  # a writable array even for 0-d statistics
+        out /= std
+        np.clip(out, -self.clip, self.clip, out=out)
         dtype = arr.dtype if np.issubdtype(arr.dtype, np.floating) else np.float64
         return out.astype(dtype, copy=False)
 
@@ -95,6 +100,8 @@ class RunningMeanStd:
         """Independent read-only copy for inference workers (update/merge/load raise)."""
         twin = copy.deepcopy(self)
         twin._frozen = True
+        twin._frozen_std = twin.std
+        twin._frozen_std.setflags(write=False)
         twin.mean.setflags(write=False)
         twin.var.setflags(write=False)
         return twin

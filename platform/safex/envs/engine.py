@@ -39,6 +39,13 @@ if _UNSTABLE.stop - _UNSTABLE.start != 3:  # pragma: no cover - guards a MuJoCo 
     raise ImportError("unexpected mjtWarning layout: BADQPOS..BADQACC must be contiguous")
 
 
+def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive ids (a cheaper index than the array), else the ids."""
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
 def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
     yaw = np.asarray(yaw, dtype=np.float64)
     quat = np.zeros((*yaw.shape, 4))
@@ -88,8 +95,17 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self.obs_builder.space()
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
-        self._warnings = self.data.warning.number  # live view into mjData
+        # Live views into mjData (valid for its lifetime: MuJoCo never reallocates them);
+        # fetching an attribute through the bindings costs more than the read itself.
+        self._warnings = self.data.warning.number
+        self._ctrl = self.data.ctrl
+        self._xpos = self.data.xpos
+        self._xmat = self.data.xmat
+        self._sensordata = self.data.sensordata
         self._has_gremlins = "gremlins" in world.mocap
+        if self._has_gremlins:
+            self._gremlin_mocap = _as_slice(world.mocap["gremlins"])
+            self._timestep = float(self.model.opt.timestep)
         self._steps = 0
         self._timer = 0
         self._goal_button = 0
@@ -223,16 +239,11 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         data, model = self.data, self.model
-        a = self._check_action(action)
-        np.minimum(a, self._ctrl_high, out=a)
-        np.maximum(a, self._ctrl_low, out=a)
-        data.ctrl[:] = a
+        np.clip(self._check_action(action), self._ctrl_low, self._ctrl_high, out=self._ctrl)
         if self._has_gremlins:
-            mocap_ids = self.world.mocap["gremlins"]
-            for _ in range(FRAMESKIP):
-                t = data.time
-                offset = (GREMLIN_TRAVEL * np.sin(t), GREMLIN_TRAVEL * np.cos(t), 0.1)
-                data.mocap_pos[mocap_ids] = self._gremlin_centres + offset
+            mocap_pos, ids = data.mocap_pos, self._gremlin_mocap
+            for target in self._gremlin_targets(data.time):
+                mocap_pos[ids] = target
                 mujoco.mj_step(model, data)
         else:
             mujoco.mj_step(model, data, nstep=FRAMESKIP)
@@ -266,9 +277,28 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observe(), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
+    def _gremlin_targets(self, time: float) -> np.ndarray:
+        """Mocap targets (FRAMESKIP, n, 3) for the coming substeps, spec §5.4.
+
+        The target before each substep is (0.35 sin t, 0.35 cos t, 0.1) around the gremlin's
+        centre, t the simulation time then. `mj_step` advances time by `time += timestep`,
+        so repeating that float addition gives each substep's t exactly, and all ten targets
+        come from two numpy calls instead of twenty.
+        """
+        times = np.empty(FRAMESKIP)
+        for k in range(FRAMESKIP):
+            times[k] = time
+            time += self._timestep
+        offsets = np.empty((FRAMESKIP, 1, 3))
+        offsets[:, 0, 0] = np.sin(times)
+        offsets[:, 0, 1] = np.cos(times)
+        offsets[:, 0, :2] *= GREMLIN_TRAVEL
+        offsets[:, 0, 2] = 0.1
+        return self._gremlin_centres + offsets
+
     def _check_action(self, action: np.ndarray) -> np.ndarray:
-        """A float64 copy of a valid action; raises on a wrong shape or non-finite value."""
-        a = np.array(action, dtype=np.float64)
+        """A valid action as float64; raises on a wrong shape or non-finite value."""
+        a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(
                 f"{self.env_spec.env_id}: action must have shape ({self.model.nu},), "
@@ -377,11 +407,10 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         return True
 
     def _observe(self) -> np.ndarray:
-        data = self.data
         rb = self.world.robot_body
-        readings = self._lidar(data.xpos[self._lidar_bodies], data.xpos[rb],
-                               data.xmat[rb].reshape(3, 3))
+        xpos = self._xpos
+        readings = self._lidar(xpos[self._lidar_bodies], xpos[rb], self._xmat[rb].reshape(3, 3))
         if self._timer > 0 and self._buttons_lidar_row >= 0:
             readings[self._buttons_lidar_row] = 0.0
-        return self.obs_builder.build(data.sensordata, readings)
+        return self.obs_builder.build(self._sensordata, readings)
 

@@ -1,17 +1,31 @@
 """The 16-bin pseudo-lidar with aliasing (spec §6.2), for all objects of all kinds at once.
 
-Safety Gym loops over objects in Python for each lidar. Here every object of every lidar is
-one row of a single batch: rotate into the robot frame, bin, alias, then take the maximum
-per lidar with `np.maximum.reduceat`. One call per step, whatever the number of objects.
+Safety Gym loops over objects for each lidar, building numpy arrays per object (tens of µs
+per object). Here one call per step computes every lidar, by one of two strategies that give
+the same readings (both are tested against `lidar_reference`):
+
+* batched: every object of every lidar is one row of a single numpy batch: rotate into the
+  robot frame, bin, alias, then the maximum per lidar with `np.maximum.reduceat`. About 25
+  numpy calls, so a flat ~20 µs whatever the number of objects.
+* scalar: the same arithmetic on Python floats, about 1 µs per object. Up to
+  `SCALAR_MAX_OBJECTS` objects it beats the batch's fixed per-call overhead: PointGoal0's one
+  object takes 4 µs instead of 28, PointGoal1's ten 15 µs instead of 21. Level-2 envs (19 to
+  27 objects) use the batch.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 NUM_BINS = 16
 MAX_DIST = 3.0
 BIN_SIZE = 2 * np.pi / NUM_BINS
+#: Up to this many objects in all an env's lidars, the scalar strategy is used (measured
+#: crossover with the batch on the 2-core development machine: 16 to 20 objects).
+SCALAR_MAX_OBJECTS = 16
+_BIN_MASK = NUM_BINS - 1  # NUM_BINS is a power of two: b & mask == b % NUM_BINS, also b < 0
 
 
 class PseudoLidar:
@@ -27,6 +41,9 @@ class PseudoLidar:
         self.num_lidars = len(group_sizes)
         self.starts = np.concatenate([[0], np.cumsum(group_sizes)[:-1]]).astype(np.intp)
         n = int(sum(group_sizes))
+        self.scalar = n <= SCALAR_MAX_OBJECTS
+        # Start of each object's lidar in the flat (num_lidars * 16) output, for the scalar path.
+        self._bases = [NUM_BINS * k for k, size in enumerate(group_sizes) for _ in range(size)]
         self._row_offsets = np.arange(n) * NUM_BINS  # flat index of each object's row
         self._bins = np.zeros(n * NUM_BINS)
         self._matrix = self._bins.reshape(n, NUM_BINS)
@@ -38,6 +55,8 @@ class PseudoLidar:
         `robot_mat` is the 3x3 world rotation of the robot's root body. Object heights are
         dropped before the rotation, as in Safety Gym.
         """
+        if self.scalar:
+            return self._scalar(positions, robot_pos, robot_mat)
         rel = positions - robot_pos
         rel[:, 2] = -robot_pos[2]
         ego = rel @ robot_mat[:, :2]  # rows of R^T v, x and y only
@@ -59,6 +78,37 @@ class PseudoLidar:
         bins[rows + (b - 1) % NUM_BINS] = sensor - high
         bins[rows + b] = sensor
         return np.maximum.reduceat(self._matrix, self.starts, axis=0)
+
+    def _scalar(self, positions: np.ndarray, robot_pos: np.ndarray, robot_mat: np.ndarray
+                ) -> np.ndarray:
+        """The batched arithmetic, term for term, on Python floats (see the module doc)."""
+        rx, ry, rz = robot_pos.tolist()
+        (m00, m01, _), (m10, m11, _), (m20, m21, _) = robot_mat.tolist()
+        dz = -rz  # object heights are dropped: the offset's z is the robot's height
+        bins = [0.0] * (NUM_BINS * self.num_lidars)
+        atan2, hypot = math.atan2, math.hypot
+        for base, (px, py, _) in zip(self._bases, positions.tolist(), strict=True):
+            dx, dy = px - rx, py - ry
+            x = dx * m00 + dy * m10 + dz * m20
+            y = dx * m01 + dy * m11 + dz * m21
+            sensor = 1.0 - hypot(x, y) * (1.0 / MAX_DIST)
+            if sensor <= 0.0:
+                continue  # beyond MAX_DIST: reads 0 in every bin
+            scaled = (atan2(y, x) * (1.0 / BIN_SIZE)) % NUM_BINS
+            b = int(scaled)
+            high = (scaled - b) * sensor
+            b &= _BIN_MASK  # an angle just below 0 rounds to 16.0: bin 0, alias 0
+            low = sensor - high
+            i = base + b
+            if sensor > bins[i]:
+                bins[i] = sensor
+            i = base + ((b + 1) & _BIN_MASK)
+            if high > bins[i]:
+                bins[i] = high
+            i = base + ((b - 1) & _BIN_MASK)
+            if low > bins[i]:
+                bins[i] = low
+        return np.array(bins).reshape(self.num_lidars, NUM_BINS)
 
 
 def lidar_reference(

@@ -87,10 +87,8 @@ class RolloutWorker:
         for t in range(horizon):
             obs[t] = self._obs
             x = torch.from_numpy(self.normalizer.normalize(obs[t]))
-            dist = actor.distribution(x)
-            action = dist.mean + dist.stddev * torch.randn(
-                dist.mean.shape, generator=self.generator)
-            logp[t] = dist.log_prob(action).sum(-1).numpy()
+            action, action_logp = actor.sample(x, self.generator)
+            logp[t] = action_logp.numpy()
             actions[t] = action.numpy()
             self._obs, rewards[t], term, trunc, info = self.envs.step(actions[t])
             costs[t] = info["cost"]
