@@ -592,6 +592,30 @@ def test_gremlins_circle_their_centres_in_phase() -> None:
     assert time[-1] - time[0] > 2 * np.pi * 0.95
 
 
+def test_gremlin_target_before_each_substep_uses_that_substeps_sim_time(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The env computes the ten targets of a step up front; each must use the time MuJoCo
+    # has when that substep starts, as a per-substep read of data.time would.
+    env = _make("PointButton1", seed=3)
+    centres = env._gremlin_centres.copy()
+    ids = env.world.mocap["gremlins"]
+    for _ in range(7):
+        _step(env, ZERO2)
+    seen: list[tuple[float, np.ndarray]] = []
+    real_step = mujoco.mj_step
+
+    def recording_step(model: mujoco.MjModel, data: mujoco.MjData, *args: int) -> None:
+        seen.append((data.time, data.mocap_pos[ids].copy()))
+        real_step(model, data, *args)
+
+    monkeypatch.setattr(mujoco, "mj_step", recording_step)
+    _step(env, ZERO2)
+    assert len(seen) == 10
+    for t, target in seen:
+        expected = centres + np.array([GREMLIN_TRAVEL * np.sin(t), GREMLIN_TRAVEL * np.cos(t), 0.1])
+        np.testing.assert_allclose(target, expected, rtol=0, atol=1e-15)
+
+
 # ---------------------------------------------------------------------------------- 9 keepouts
 def _sampled_objects(env: SafexEnv) -> list[tuple[str, np.ndarray]]:
     spec = env.env_spec

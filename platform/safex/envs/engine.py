@@ -186,7 +186,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._layout_xy = np.array(state["layout_xy"])
         self._gremlin_centres = np.array(state["gremlin_centres"])
         self._needs_reset = bool(state["needs_reset"])
-        self._warn_count = int(self._warnings[_UNSTABLE].sum())
+        self._warn_count = sum(self._warnings[_UNSTABLE].tolist())
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -229,7 +229,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if spec.task == "Button":
             self._choose_goal_button()
         self._refresh_distances()
-        self._warn_count = int(self._warnings[_UNSTABLE].sum())
+        self._warn_count = sum(self._warnings[_UNSTABLE].tolist())
         self._needs_reset = False
         return self._observe(), {}
 
@@ -239,7 +239,9 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         data, model = self.data, self.model
-        np.clip(self._check_action(action), self._ctrl_low, self._ctrl_high, out=self._ctrl)
+        # minimum then maximum: np.clip, with its Python-level wrapper, costs three times more.
+        np.minimum(self._check_action(action), self._ctrl_high, out=self._ctrl)
+        np.maximum(self._ctrl, self._ctrl_low, out=self._ctrl)
         if self._has_gremlins:
             mocap_pos, ids = data.mocap_pos, self._gremlin_mocap
             for target in self._gremlin_targets(data.time):
@@ -250,7 +252,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(model, data)
         self._steps += 1
 
-        warn_count = int(self._warnings[_UNSTABLE].sum())
+        warn_count = sum(self._warnings[_UNSTABLE].tolist())
         if warn_count != self._warn_count:
             # MuJoCo reset mjData after a NaN/inf or divergent state: end the episode.
             self._warn_count = warn_count
