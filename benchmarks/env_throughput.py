@@ -13,7 +13,7 @@ included at the 1000-step episode boundary, medians over repeats:
   slows both sides of a pair instead of skewing one;
 - the vector env's steps/s with `--num-envs` copies.
 
-Run: `python benchmarks/env_throughput.py [--steps 3000] [--repeats 3]`.
+Run: `python benchmarks/env_throughput.py [--steps 3000] [--repeats 5]`.
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS))
     parser.add_argument("--steps", type=int, default=3000, help="env steps per repeat")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--resets", type=int, default=50)
     parser.add_argument("--num-envs", type=int, default=8, help="copies in the vector env")
     args = parser.parse_args()

@@ -7,7 +7,9 @@ all of training, and the cost overshoot sum  sum_k (J_C(pi_k) - d)+  over epochs
 Targets (issue 3): PPO's return >= 10 with cost well above 25; both Lagrangian variants end
 with cost <= 30 and positive return; PID-Lagrangian overshoots less than PPO-Lagrangian.
 
-Run: `python benchmarks/learning_pointgoal1.py [--steps 1000000] [--seeds 0 1] [--jobs 2]`.
+Run: `python benchmarks/learning_pointgoal1.py [--steps 1000000] [--seeds 0 1] [--jobs 2]`;
+`--algos pid_lagrangian --pid kp=0.1 ema_alpha_p=0.8 --out runs/my_pid` tries other PID gains.
+A run directory that holds a checkpoint is resumed, so use a new `--out` per setting.
 """
 
 from __future__ import annotations
