@@ -53,9 +53,10 @@ def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
 
 
 def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
-    # A tight limit makes the multiplier act early; 80 episodes per tail estimate.
+    # A tight limit makes the multiplier act early; 80 episodes per tail estimate. Gains are
+    # explicit (fast P smoothing for a 12-epoch run), so default changes leave this as is.
     jobs = [("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
-            ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5})]
+            ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5})]
     with multiprocessing.get_context("spawn").Pool(2) as pool:
         (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, jobs)
     print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "

@@ -172,7 +172,10 @@ class PIDLagrangianConfig(PPOConfig):
     """Cost limit d on the mean undiscounted episodic cost; 25 as in Safety Gym (§7.4.2)."""
 
     kp: float = Field(0.25, ge=0.0)
-    """Proportional gain K_P; 0.25, the PI setting of Fig. 8.4 that damps overshoot."""
+    """Proportional gain K_P; 0.25, the PI setting of Fig. 8.4 that damps overshoot. With
+    the 0.95 EMA below, K_P·P acts like a leaky second integral (gain K_P·0.05 = 0.0125 per
+    iteration, forgetting over ~20): it answers a sustained violation about twice as fast as
+    K_I alone and lets go once the cost settles."""
 
     ki: float = Field(0.01, ge=0.0)
     """Integral gain K_I; 0.01, ppo_lagrangian's rate, so the default PID is that method
@@ -184,10 +187,12 @@ class PIDLagrangianConfig(PPOConfig):
     d_delay: int = Field(15, ge=1)
     """Delay n of the derivative difference S_k − S_{k−n} (Table 8.1: 15)."""
 
-    ema_alpha_p: float = Field(0.5, ge=0.0, lt=1.0)
-    """EMA coefficient smoothing the proportional error. Table 8.1's 0.95 suits its ~7,500
-    iterations of 13k steps; at the Safety Gym batch of 30k (34 iterations per 1M steps)
-    it would delay the P term by ~20 iterations, so 0.5 (about two) is the default."""
+    ema_alpha_p: float = Field(0.95, ge=0.0, lt=1.0)
+    """EMA coefficient smoothing the proportional error (Table 8.1: 0.95). An epoch's J_C
+    is the mean of ~30 episodes and jitters by ±10-20; lightly smoothed (0.5), K_P passes
+    that jitter to λ, which then dips to 0 whenever one epoch comes in low, and the policy
+    drifts back into hazards. On PointGoal1 (1M steps, 2 seeds, d = 25) the overshoot sum
+    Σ(J_C − d)+ was 314 with 0.5 and 252 with 0.95 (`benchmarks/learning_pointgoal1.py`)."""
 
     ema_alpha_d: float = Field(0.9, ge=0.0, lt=1.0)
     """EMA coefficient smoothing J_C for the derivative (Table 8.1: 0.9)."""
