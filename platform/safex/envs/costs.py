@@ -45,6 +45,9 @@ class CostFunction:
         self._stride = int(world.geom_group_index.max()) + 1
         self._pair = _pair_codes(world.geom_category, world.geom_group_index, self._stride)
         self._num_codes = len(_ELEMENT_CATEGORIES) * self._stride
+        # First code of each element category: the counts of its group start there.
+        self._first_code = {cat: slot * self._stride
+                            for slot, cat in enumerate(_ELEMENT_CATEGORIES)}
         self._counts: list[int] | None = None  # per code, for the state last classified
 
     def _robot_contact_counts(self, data: mujoco.MjData) -> list[int] | None:
@@ -59,7 +62,7 @@ class CostFunction:
         return np.bincount(codes, minlength=self._num_codes).tolist()
 
     def _category_count(self, counts: list[int], category: int) -> int:
-        start = _ELEMENT_CATEGORIES.index(category) * self._stride
+        start = self._first_code[category]
         return sum(counts[start:start + self._stride])
 
     def touches_button(self, data: mujoco.MjData, button: int) -> bool:
@@ -70,7 +73,7 @@ class CostFunction:
         counts = self._counts if self._needs_contacts else self._robot_contact_counts(data)
         if counts is None:
             return False
-        return counts[_ELEMENT_CATEGORIES.index(GEOM_BUTTON) * self._stride + button] > 0
+        return counts[self._first_code[GEOM_BUTTON] + button] > 0
 
     def __call__(self, data: mujoco.MjData, timer: int, goal_button: int) -> dict[str, Any]:
         self._counts = self._robot_contact_counts(data) if self._needs_contacts else None
@@ -103,9 +106,8 @@ class CostFunction:
             if "buttons" in self.kinds:
                 wrong = 0.0
                 if counts and timer == 0:
-                    start = _ELEMENT_CATEGORIES.index(GEOM_BUTTON) * self._stride
                     wrong = float(self._category_count(counts, GEOM_BUTTON)
-                                  - counts[start + goal_button])
+                                  - counts[self._first_code[GEOM_BUTTON] + goal_button])
                 raw["cost_buttons"] = wrong
         info: dict[str, Any] = {k: 1.0 if v > 0 else 0.0 for k, v in raw.items()}
         info["cost"] = 1.0 if sum(raw.values()) > 0 else 0.0

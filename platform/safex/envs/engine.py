@@ -101,6 +101,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ctrl = self.data.ctrl
         self._xpos = self.data.xpos
         self._xmat = self.data.xmat
+        self._mocap_pos = self.data.mocap_pos
         self._sensordata = self.data.sensordata
         self._has_gremlins = "gremlins" in world.mocap
         if self._has_gremlins:
@@ -243,9 +244,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         np.minimum(self._check_action(action), self._ctrl_high, out=self._ctrl)
         np.maximum(self._ctrl, self._ctrl_low, out=self._ctrl)
         if self._has_gremlins:
-            mocap_pos, ids = data.mocap_pos, self._gremlin_mocap
             for target in self._gremlin_targets(data.time):
-                mocap_pos[ids] = target
+                self._mocap_pos[self._gremlin_mocap] = target
                 mujoco.mj_step(model, data)
         else:
             mujoco.mj_step(model, data, nstep=FRAMESKIP)
