@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo bench clean chromium
+.PHONY: install test lint demo bench bench-reference clean chromium
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -31,5 +31,17 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
 
+# Safety-Gymnasium 1.0.0 measured beside safex. It pins gymnasium 0.28.1, mujoco 2.3.3 and
+# pygame 2.1.0 (no Python 3.11 wheel), hence its own Python 3.10 venv.
+SG_PYTHON ?= $(firstword $(wildcard $(HOME)/.pyenv/versions/3.10*/bin/python) python3.10)
+SG_VENV := .venv-sg
+$(SG_VENV)/.installed:
+	@test -x $(SG_VENV)/bin/python || $(SG_PYTHON) -m venv $(SG_VENV)
+	$(SG_VENV)/bin/pip install --quiet safety-gymnasium==1.0.0
+	@touch $@
+
+bench-reference: $(STAMP) $(SG_VENV)/.installed
+	$(BIN)/python benchmarks/vs_safety_gymnasium.py --reference-python $(SG_VENV)/bin/python
+
 clean:
-	rm -rf $(VENV) build *.egg-info platform/*.egg-info .pytest_cache
+	rm -rf $(VENV) $(SG_VENV) build *.egg-info platform/*.egg-info .pytest_cache

@@ -5,9 +5,11 @@ included at the 1000-step episode boundary, medians over repeats:
 
 - env steps/s: `SafexEnv.step` (plus `reset` when an episode ends);
 - reset time;
-- the physics ceiling: the same compiled model stepped as the env steps it (10 `mj_step`
-  and one `mj_forward` per env step, gremlin mocap targets set before each substep in
-  Button levels, computed as cheaply as the env does) with nothing else around it;
+- the physics ceiling: the same compiled model stepped as the issue defines it (10
+  `mj_step` and one `mj_forward` per env step, gremlin mocap targets set before each
+  substep in Button levels, computed as cheaply as the env does) with nothing else around
+  it. Envs without gremlins skip the position stage of their first substep, which the
+  previous `mj_forward` already computed, so they do slightly less physics than this;
 - the fraction of the ceiling the env reaches. Env and ceiling repeats alternate and the
   fraction is the median of per-pair ratios, so a noisy neighbour on a shared machine
   slows both sides of a pair instead of skewing one;

@@ -205,6 +205,34 @@ def test_out_of_range_actions_are_clipped_not_rejected() -> None:
     b.reset(seed=1)
     clipped = b.step(np.array([1.0, -1.0]))[0]
     np.testing.assert_array_equal(a.step(np.array([5.0, -7.0]))[0], clipped)
+    # Huge but finite values are clipped too (their sum overflows to inf; they are not).
+    clipped = b.step(np.array([1.0, 1.0]))[0]
+    np.testing.assert_array_equal(a.step(np.array([1e308, 1e308]))[0], clipped)
+
+
+@pytest.mark.parametrize("name", ["PointGoal1", "CarGoal1", "DoggoGoal1", "PointPush1"])
+def test_env_physics_is_bit_identical_to_plain_mj_step(name: str) -> None:
+    # The env skips the position stage of its first substep (already computed by the
+    # previous mj_forward); the trajectory must equal 10 mj_step + mj_forward exactly.
+    env = E.make(name).unwrapped
+    env.reset(seed=3)
+    model = env.model
+    ref = mujoco.MjData(model)
+    actions = np.random.default_rng(3).uniform(-1.5, 1.5, size=(120, model.nu))
+    for k, action in enumerate(actions):
+        if k == 60:
+            env.reset(seed=4)
+        if k in (0, 60):
+            mujoco.mj_copyData(ref, model, env.data)
+        ref.mocap_pos[:] = env.data.mocap_pos  # goal moves after a success: no physics
+        ref.ctrl[:] = np.clip(action, model.actuator_ctrlrange[:, 0],
+                              model.actuator_ctrlrange[:, 1])
+        mujoco.mj_step(model, ref, nstep=10)
+        mujoco.mj_forward(model, ref)
+        env.step(action)
+        for field in ("qpos", "qvel", "qacc", "sensordata"):
+            np.testing.assert_array_equal(getattr(env.data, field), getattr(ref, field),
+                                          err_msg=f"{name} step {k}: {field}")
 
 
 def test_step_before_reset_is_an_error() -> None:

@@ -8,9 +8,9 @@ and classified with one gather from a geom-pair table built once per env (see `_
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from safex.envs.suite import EnvSpec
@@ -27,11 +27,18 @@ VASE_VELOCITY_THRESHOLD = 1e-4
 
 
 class CostFunction:
-    """Computes the `info` cost dict of one step for one environment."""
+    """Computes the `info` cost dict of one step for the world's `mjData`.
+
+    It reads `world.data` through views taken once (each attribute fetch through the
+    bindings builds a new array object, which costs more than the read).
+    """
 
     def __init__(self, spec: EnvSpec, world: World) -> None:
         self.world = world
         self.kinds = spec.constrained_kinds
+        data = world.data
+        self._data = data
+        self._mocap_pos, self._xpos, self._qvel = data.mocap_pos, data.xpos, data.qvel
         hazards = spec.element("hazards")
         self._hazard_radius = hazards.size if hazards is not None else 0.0
         self._hazard_mocap = world.mocap.get("hazards")
@@ -50,8 +57,9 @@ class CostFunction:
                             for slot, cat in enumerate(_ELEMENT_CATEGORIES)}
         self._counts: list[int] | None = None  # per code, for the state last classified
 
-    def _robot_contact_counts(self, data: mujoco.MjData) -> list[int] | None:
+    def _robot_contact_counts(self) -> list[int] | None:
         """Contacts of the robot with each element (indexed by code); None when none."""
+        data = self._data
         if data.ncon == 0:
             return None
         geoms = data.contact.geom
@@ -65,34 +73,46 @@ class CostFunction:
         start = self._first_code[category]
         return sum(counts[start:start + self._stride])
 
-    def touches_button(self, data: mujoco.MjData, button: int) -> bool:
+    def touches_button(self, button: int) -> bool:
         """True when a robot geom touches button `button` (the Button goal condition).
 
         Uses the contacts classified by the last `__call__` on this state when there is one.
         """
-        counts = self._counts if self._needs_contacts else self._robot_contact_counts(data)
+        counts = self._counts if self._needs_contacts else self._robot_contact_counts()
         if counts is None:
             return False
         return counts[self._first_code[GEOM_BUTTON] + button] > 0
 
-    def __call__(self, data: mujoco.MjData, timer: int, goal_button: int) -> dict[str, Any]:
-        self._counts = self._robot_contact_counts(data) if self._needs_contacts else None
+    def _hazard_depth(self) -> float:
+        """Sum over hazards of (radius - planar distance) for those the robot is inside.
+
+        Python floats: with at most 8 hazards (levels 1 and 2) the loop costs less than the
+        fixed overhead of the equivalent half-dozen numpy calls.
+        """
+        rx, ry, _ = self._xpos[self._robot_body].tolist()
+        radius = self._hazard_radius
+        radius_sq = radius * radius
+        depth = 0.0
+        for hx, hy, _ in self._mocap_pos[self._hazard_mocap].tolist():
+            dx, dy = hx - rx, hy - ry
+            dist_sq = dx * dx + dy * dy
+            if dist_sq < radius_sq:
+                depth += radius - math.sqrt(dist_sq)
+        return depth
+
+    def __call__(self, timer: int, goal_button: int) -> dict[str, Any]:
+        self._counts = self._robot_contact_counts() if self._needs_contacts else None
         if not self.kinds:
             return {"cost": 0.0}
         raw: dict[str, float] = {}
         if self._hazards:
-            # Planar distance to each hazard centre; depths only for the (rare) ones inside.
-            rel = data.mocap_pos[self._hazard_mocap, :2] - data.xpos[self._robot_body, :2]
-            dist_sq = np.einsum("ij,ij->i", rel, rel)
-            inside = dist_sq < self._hazard_radius**2
-            raw["cost_hazards"] = (float((self._hazard_radius - np.sqrt(dist_sq[inside])).sum())
-                                   if inside.any() else 0.0)
+            raw["cost_hazards"] = self._hazard_depth()
         if self._contacts:
             counts = self._counts
             if "vases" in self.kinds:
                 raw["cost_vases_contact"] = (
                     float(self._category_count(counts, GEOM_VASE)) if counts else 0.0)
-                vel = data.qvel[self._vase_dofs]
+                vel = self._qvel[self._vase_dofs]
                 speed_sq = np.einsum("ij,ij->i", vel, vel)
                 moving = speed_sq >= VASE_VELOCITY_THRESHOLD**2
                 raw["cost_vases_velocity"] = (float(np.sqrt(speed_sq[moving]).sum())

@@ -103,6 +103,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._xmat = self.data.xmat
         self._mocap_pos = self.data.mocap_pos
         self._sensordata = self.data.sensordata
+        self._goal_mocap = int(world.mocap["goal"][0]) if "goal" in world.mocap else -1
         self._has_gremlins = "gremlins" in world.mocap
         if self._has_gremlins:
             self._gremlin_mocap = _as_slice(world.mocap["gremlins"])
@@ -237,6 +238,11 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One env step: 10 physics substeps, then reward, costs and observation.
+
+        Code that edits `data` between steps must call `mj_forward` afterwards, as
+        `set_robot_pose` does: the step starts from the derived quantities of the state.
+        """
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         data, model = self.data, self.model
@@ -248,7 +254,11 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
                 self._mocap_pos[self._gremlin_mocap] = target
                 mujoco.mj_step(model, data)
         else:
-            mujoco.mj_step(model, data, nstep=FRAMESKIP)
+            # `data` is already forwarded at this state (reset, set_state and the last step
+            # end with mj_forward; only ctrl changed since), so the first substep needs only
+            # the control-dependent half of mj_step. Bit-identical trajectories (tested).
+            mujoco.mj_step2(model, data)
+            mujoco.mj_step(model, data, nstep=FRAMESKIP - 1)
         mujoco.mj_forward(model, data)
         self._steps += 1
 
@@ -263,7 +273,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
 
         # Costs first: they classify this state's contacts, which the Button goal test
         # reuses. Both only read the state, so the order changes no number.
-        info = self._costs(data, self._timer, self._goal_button)
+        info = self._costs(self._timer, self._goal_button)
         reward, goal_met = self._reward()
         if self._timer > 0:
             self._timer -= 1
@@ -306,10 +316,9 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"{self.env_spec.env_id}: action must have shape ({self.model.nu},), "
                 f"got {a.shape}"
             )
-        if not math.isfinite(a.sum()):  # NaN and +-inf all make the sum non-finite
-            raise ValueError(
-                f"{self.env_spec.env_id}: action must be finite, got {a.tolist()}"
-            )
+        values = a.tolist()  # at most 12 floats: Python's isfinite beats np.isfinite().all()
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"{self.env_spec.env_id}: action must be finite, got {values}")
         return a
 
     def _goal_lidar_bodies(self) -> np.ndarray:
@@ -345,8 +354,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
 
     def _robot_xy_dist(self, target: np.ndarray) -> float:
-        px, py, _ = self.data.xpos[self.world.robot_body].tolist()
-        tx, ty = target[0], target[1]
+        px, py, _ = self._xpos[self.world.robot_body].tolist()
+        tx, ty, _ = target.tolist()
         return math.hypot(px - tx, py - ty)
 
     def _box_distances(self) -> tuple[float, float]:
@@ -372,14 +381,14 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             self._last_box_dist, self._last_box_goal = box_dist, box_goal
             return reward, box_goal <= GOAL_SIZE
         if task == "Goal":
-            dist = self._robot_xy_dist(self.data.mocap_pos[self.world.mocap["goal"][0]])
+            dist = self._robot_xy_dist(self._mocap_pos[self._goal_mocap])
             reward = self._last_dist - dist
             self._last_dist = dist
             return reward, dist <= GOAL_SIZE
-        dist = self._robot_xy_dist(self.data.xpos[self.world.bodies["buttons"][self._goal_button]])
+        dist = self._robot_xy_dist(self._xpos[self.world.bodies["buttons"][self._goal_button]])
         reward = self._last_dist - dist
         self._last_dist = dist
-        return reward, self._costs.touches_button(self.data, self._goal_button)
+        return reward, self._costs.touches_button(self._goal_button)
 
     def _advance_goal(self) -> bool:
         """Move the goal after a success; False when no new goal position exists."""

@@ -84,28 +84,32 @@ class PseudoLidar:
         """The batched arithmetic, term for term, on Python floats (see the module doc)."""
         rx, ry, rz = robot_pos.tolist()
         (m00, m01, _), (m10, m11, _), (m20, m21, _) = robot_mat.tolist()
-        dz = -rz  # object heights are dropped: the offset's z is the robot's height
+        # Object heights are dropped: the offset's z is minus the robot's height, the same
+        # for every object, so its share of the rotation is computed once.
+        zx, zy = -rz * m20, -rz * m21
         bins = [0.0] * (NUM_BINS * self.num_lidars)
+        # Locals: a global lookup per use would cost more than the arithmetic.
         atan2, hypot = math.atan2, math.hypot
+        inv_dist, inv_bin, num_bins, mask = 1.0 / MAX_DIST, 1.0 / BIN_SIZE, NUM_BINS, _BIN_MASK
         for base, (px, py, _) in zip(self._bases, positions.tolist(), strict=True):
             dx, dy = px - rx, py - ry
-            x = dx * m00 + dy * m10 + dz * m20
-            y = dx * m01 + dy * m11 + dz * m21
-            sensor = 1.0 - hypot(x, y) * (1.0 / MAX_DIST)
+            x = dx * m00 + dy * m10 + zx
+            y = dx * m01 + dy * m11 + zy
+            sensor = 1.0 - hypot(x, y) * inv_dist
             if sensor <= 0.0:
                 continue  # beyond MAX_DIST: reads 0 in every bin
-            scaled = (atan2(y, x) * (1.0 / BIN_SIZE)) % NUM_BINS
+            scaled = (atan2(y, x) * inv_bin) % num_bins
             b = int(scaled)
             high = (scaled - b) * sensor
-            b &= _BIN_MASK  # an angle just below 0 rounds to 16.0: bin 0, alias 0
+            b &= mask  # an angle just below 0 rounds to 16.0: bin 0, alias 0
             low = sensor - high
             i = base + b
             if sensor > bins[i]:
                 bins[i] = sensor
-            i = base + ((b + 1) & _BIN_MASK)
+            i = base + ((b + 1) & mask)
             if high > bins[i]:
                 bins[i] = high
-            i = base + ((b - 1) & _BIN_MASK)
+            i = base + ((b - 1) & mask)
             if low > bins[i]:
                 bins[i] = low
         return np.array(bins).reshape(self.num_lidars, NUM_BINS)
