@@ -43,8 +43,9 @@ def ceiling_steps_per_s(env, seed: int) -> float:
     env.reset(seed=seed)
     world = env.unwrapped.task.world
     model, data = world.model, world.data
-    gremlins = [int(model.body_mocapid[b]) for b in range(model.nbody)
-                if model.body(b).name.startswith("gremlin") and model.body(b).name.endswith("mocap")]
+    names = [model.body(b).name for b in range(model.nbody)]
+    gremlins = [int(model.body_mocapid[b]) for b, name in enumerate(names)
+                if name.startswith("gremlin") and name.endswith("mocap")]
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(CEILING_STEPS, model.nu))
     start = time.perf_counter()
     for action in actions:
