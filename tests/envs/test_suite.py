@@ -11,6 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import safex.envs as E
+from safex.envs import costs
 from safex.envs.lidar import SCALAR_MAX_OBJECTS, PseudoLidar, lidar_reference
 
 # Obs / act dims of all 27 environments (spec §1, confirmed against Safety Gym's own
@@ -268,6 +269,29 @@ def test_unconstrained_infos_and_cost_keys() -> None:
         info = env.step(np.zeros(2))[4]
         assert {k for k in info if k.startswith("cost_")} == keys, name
         assert info["cost"] in (0.0, 1.0) and info["goal_met"] in (False, True)
+
+
+@pytest.mark.parametrize(("name", "kind"), [("PointButton1", "buttons"), ("PointGoal2", "vases"),
+                                            ("CarPush2", "pillars")])
+def test_both_contact_strategies_classify_alike(name: str, kind: str,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    # The Python walk (few contacts) and the numpy gather (many) must count the same pairs.
+    env = E.make(name).unwrapped
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    touched = 0
+    for k in range(300):
+        if k % 15 == 0:  # put the robot against an element, then let it push around
+            target = env.object_positions(kind)[k // 15 % len(env.object_positions(kind))]
+            env.set_robot_pose(target[:2] + 0.2, yaw=float(rng.uniform(0, 2 * np.pi)))
+        env.step(rng.uniform(-1, 1, size=env.model.nu))
+        monkeypatch.setattr(costs, "SCALAR_MAX_CONTACTS", 10**6)
+        walked = env._costs._robot_contact_counts()
+        monkeypatch.setattr(costs, "SCALAR_MAX_CONTACTS", -1)
+        gathered = env._costs._robot_contact_counts()
+        assert walked == gathered
+        touched += walked is not None
+    assert touched > 0  # the robot did touch elements, so counts were compared
 
 
 def test_lidar_strategy_follows_object_count() -> None:

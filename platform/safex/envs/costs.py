@@ -24,6 +24,8 @@ from safex.envs.world import (
 )
 
 VASE_VELOCITY_THRESHOLD = 1e-4
+#: Up to this many contacts they are classified in a Python loop, beyond it with numpy.
+SCALAR_MAX_CONTACTS = 12
 
 
 class CostFunction:
@@ -51,6 +53,7 @@ class CostFunction:
         self._needs_contacts = self._contacts or spec.task == "Button"
         self._stride = int(world.geom_group_index.max()) + 1
         self._pair = _pair_codes(world.geom_category, world.geom_group_index, self._stride)
+        self._pair_rows = self._pair.tolist()
         self._num_codes = len(_ELEMENT_CATEGORIES) * self._stride
         # First code of each element category: the counts of its group start there.
         self._first_code = {cat: slot * self._stride
@@ -60,9 +63,21 @@ class CostFunction:
     def _robot_contact_counts(self) -> list[int] | None:
         """Contacts of the robot with each element (indexed by code); None when none."""
         data = self._data
-        if data.ncon == 0:
+        ncon = data.ncon
+        if ncon == 0:
             return None
         geoms = data.contact.geom
+        if ncon <= SCALAR_MAX_CONTACTS:
+            # The usual case (the robot on the floor, perhaps touching one thing): a list
+            # walk beats the fixed cost of the numpy gather, filter and bincount.
+            pair, counts, hit = self._pair_rows, None, False
+            for g1, g2 in geoms.tolist():
+                code = pair[g1][g2]
+                if code >= 0:
+                    if not hit:
+                        counts, hit = [0] * self._num_codes, True
+                    counts[code] += 1
+            return counts
         codes = self._pair[geoms[:, 0], geoms[:, 1]]
         codes = codes[codes >= 0]
         if codes.size == 0:

@@ -107,7 +107,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._has_gremlins = "gremlins" in world.mocap
         if self._has_gremlins:
             self._gremlin_mocap = _as_slice(world.mocap["gremlins"])
-            self._timestep = float(self.model.opt.timestep)
+            self._time_increments = np.full(FRAMESKIP, float(self.model.opt.timestep))
+            self._set_gremlin_centres(np.zeros((len(world.mocap["gremlins"]), 3)))
         self._steps = 0
         self._timer = 0
         self._goal_button = 0
@@ -186,7 +187,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
         self._last_dist, self._last_box_dist, self._last_box_goal = state["last"]
         self._layout_xy = np.array(state["layout_xy"])
-        self._gremlin_centres = np.array(state["gremlin_centres"])
+        if self._has_gremlins:
+            self._set_gremlin_centres(np.array(state["gremlin_centres"]))
         self._needs_reset = bool(state["needs_reset"])
         self._warn_count = sum(self._warnings[_UNSTABLE].tolist())
 
@@ -220,7 +222,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
                            yaw[s["box"]])
         if "gremlins" in s:
             centres = xy[s["gremlins"]]
-            self._gremlin_centres = np.column_stack([centres, np.zeros(len(centres))])
+            self._set_gremlin_centres(np.column_stack([centres, np.zeros(len(centres))]))
             self._set_mocap(world.mocap["gremlins"], xy[s["gremlins"]], 0.0, yaw[s["gremlins"]])
             self._set_free(world.free_qpos["gremlins"], xy[s["gremlins"]], GREMLIN_Z,
                            yaw[s["gremlins"]])
@@ -289,24 +291,32 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observe(), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
+    def _set_gremlin_centres(self, centres: np.ndarray) -> None:
+        """Layout centres (n, 3) of the gremlins, and the target buffer's constant z."""
+        self._gremlin_centres = centres
+        self._gremlin_buffer = np.empty((FRAMESKIP, len(centres), 3))
+        self._gremlin_buffer[:, :, 2] = centres[:, 2] + 0.1
+
     def _gremlin_targets(self, time: float) -> np.ndarray:
         """Mocap targets (FRAMESKIP, n, 3) for the coming substeps, spec §5.4.
 
         The target before each substep is (0.35 sin t, 0.35 cos t, 0.1) around the gremlin's
         centre, t the simulation time then. `mj_step` advances time by `time += timestep`,
-        so repeating that float addition gives each substep's t exactly, and all ten targets
-        come from two numpy calls instead of twenty.
+        and `np.add.accumulate` repeats that float addition in order, so each substep's t
+        is exact and all ten targets come from a few numpy calls instead of twenty.
+        The result is a buffer the next call overwrites.
         """
-        times = np.empty(FRAMESKIP)
-        for k in range(FRAMESKIP):
-            times[k] = time
-            time += self._timestep
-        offsets = np.empty((FRAMESKIP, 1, 3))
-        offsets[:, 0, 0] = np.sin(times)
-        offsets[:, 0, 1] = np.cos(times)
-        offsets[:, 0, :2] *= GREMLIN_TRAVEL
-        offsets[:, 0, 2] = 0.1
-        return self._gremlin_centres + offsets
+        increments = self._time_increments.copy()
+        increments[0] = time
+        times = np.add.accumulate(increments)
+        dx = np.sin(times)
+        dx *= GREMLIN_TRAVEL
+        dy = np.cos(times)
+        dy *= GREMLIN_TRAVEL
+        targets, centres = self._gremlin_buffer, self._gremlin_centres
+        np.add(centres[:, 0], dx[:, None], out=targets[:, :, 0])
+        np.add(centres[:, 1], dy[:, None], out=targets[:, :, 1])
+        return targets
 
     def _check_action(self, action: np.ndarray) -> np.ndarray:
         """A valid action as float64; raises on a wrong shape or non-finite value."""
