@@ -1,9 +1,10 @@
-"""Constraint costs from positions and contacts, as arrays (spec §5).
+"""Constraint costs from positions and contacts (spec §5).
 
 Each constrained element contributes a raw term (hazard depth, contact-pair counts, vase
 speeds); every term and their sum then pass the 0/1 indicator, as in all 27 Safety Gym
 environments (`constrain_indicator=True`). Contacts are read as one `(ncon, 2)` geom array
-and classified with one gather from a geom-pair table built once per env (see `_pair_codes`).
+and classified through a geom-pair table built once per env (see `_pair_codes`): a list walk
+for the usual handful of contacts, one numpy gather when there are many (vases on the floor).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ class CostFunction:
     def _hazard_depth(self) -> float:
         """Sum over hazards of (radius - planar distance) for those the robot is inside.
 
-        Python floats: with at most 8 hazards (levels 1 and 2) the loop costs less than the
+        Python floats: with at most 10 hazards (Goal2) the loop costs less than the
         fixed overhead of the equivalent half-dozen numpy calls.
         """
         rx, ry, _ = self._xpos[self._robot_body].tolist()
