@@ -71,12 +71,13 @@ class CostFunction:
         if ncon <= SCALAR_MAX_CONTACTS:
             # The usual case (the robot on the floor, perhaps touching one thing): a list
             # walk beats the fixed cost of the numpy gather, filter and bincount.
-            pair, counts, hit = self._pair_rows, None, False
+            pair = self._pair_rows
+            counts = None
             for g1, g2 in geoms.tolist():
                 code = pair[g1][g2]
                 if code >= 0:
-                    if not hit:
-                        counts, hit = [0] * self._num_codes, True
+                    if counts is None:
+                        counts = [0] * self._num_codes
                     counts[code] += 1
             return counts
         codes = self._pair[geoms[:, 0], geoms[:, 1]]
