@@ -39,7 +39,7 @@ class RunningMeanStd:
         # var = 1 before any data so normalize() starts as (almost) the identity.
         self.var: NDArray[np.float64] = np.ones(self.shape, dtype=np.float64)
         self.count: float = 0.0
-        self._frozen = False
+        # Set only on frozen copies (see `frozen`): their std, computed once.
         self._frozen_std: NDArray[np.float64] | None = None
 
     # -- accumulation -------------------------------------------------------------------
@@ -99,7 +99,6 @@ class RunningMeanStd:
     def frozen(self) -> RunningMeanStd:
         """Independent read-only copy for inference workers (update/merge/load raise)."""
         twin = copy.deepcopy(self)
-        twin._frozen = True
         twin._frozen_std = twin.std
         twin._frozen_std.setflags(write=False)
         twin.mean.setflags(write=False)
@@ -108,7 +107,7 @@ class RunningMeanStd:
 
     @property
     def is_frozen(self) -> bool:
-        return self._frozen
+        return self._frozen_std is not None
 
     # -- persistence --------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -132,8 +131,8 @@ class RunningMeanStd:
         self.clip = float(state.get("clip", self.clip))
 
     def _check_mutable(self) -> None:
-        if self._frozen:
+        if self.is_frozen:
             raise RuntimeError("this RunningMeanStd is a frozen copy; update the learner's one")
 
     def __repr__(self) -> str:
-        return f"RunningMeanStd(shape={self.shape}, count={self.count:g}, frozen={self._frozen})"
+        return f"RunningMeanStd(shape={self.shape}, count={self.count:g}, frozen={self.is_frozen})"

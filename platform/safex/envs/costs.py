@@ -37,7 +37,6 @@ class CostFunction:
     """
 
     def __init__(self, spec: EnvSpec, world: World) -> None:
-        self.world = world
         self.kinds = spec.constrained_kinds
         data = world.data
         self._data = data

@@ -108,7 +108,9 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._has_gremlins:
             self._gremlin_mocap = _as_slice(world.mocap["gremlins"])
             self._time_increments = np.full(FRAMESKIP, float(self.model.opt.timestep))
-            self._set_gremlin_centres(np.zeros((len(world.mocap["gremlins"]), 3)))
+            count = len(world.mocap["gremlins"])
+            self._gremlin_buffer = np.empty((FRAMESKIP, count, 3))  # see _gremlin_targets
+            self._set_gremlin_centres(np.zeros((count, 3)))
         self._steps = 0
         self._timer = 0
         self._goal_button = 0
@@ -190,7 +192,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._has_gremlins:
             self._set_gremlin_centres(np.array(state["gremlin_centres"]))
         self._needs_reset = bool(state["needs_reset"])
-        self._warn_count = sum(self._warnings[_UNSTABLE].tolist())
+        self._warn_count = self._unstable_warnings()
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -233,7 +235,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if spec.task == "Button":
             self._choose_goal_button()
         self._refresh_distances()
-        self._warn_count = sum(self._warnings[_UNSTABLE].tolist())
+        self._warn_count = self._unstable_warnings()
         self._needs_reset = False
         return self._observe(), {}
 
@@ -264,7 +266,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(model, data)
         self._steps += 1
 
-        warn_count = sum(self._warnings[_UNSTABLE].tolist())
+        warn_count = self._unstable_warnings()
         if warn_count != self._warn_count:
             # MuJoCo reset mjData after a NaN/inf or divergent state: end the episode.
             self._warn_count = warn_count
@@ -291,10 +293,13 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observe(), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ internals
+    def _unstable_warnings(self) -> int:
+        """MuJoCo's count of bad-qpos/qvel/qacc events (it resets mjData on each)."""
+        return sum(self._warnings[_UNSTABLE].tolist())  # 3 ints: cheaper than ndarray.sum
+
     def _set_gremlin_centres(self, centres: np.ndarray) -> None:
         """Layout centres (n, 3) of the gremlins, and the target buffer's constant z."""
         self._gremlin_centres = centres
-        self._gremlin_buffer = np.empty((FRAMESKIP, len(centres), 3))
         self._gremlin_buffer[:, :, 2] = centres[:, 2] + 0.1
 
     def _gremlin_targets(self, time: float) -> np.ndarray:
