@@ -25,9 +25,10 @@ from typing import Any
 
 import ray
 
+from safex.config.trial import TrialSpec
 from safex.orchestration.ray_trial import RayTrialRunner
 from safex.orchestration.sweep import init_local_ray
-from safex.orchestration.trial import TrialRunner, TrialSpec
+from safex.orchestration.trial import TrialRunner
 
 
 def measure(make: Callable[[], Any], epochs: int) -> tuple[float, float]:

@@ -37,8 +37,8 @@ def parse_overrides(pairs: list[str]) -> dict[str, float]:
 
 def run_one(job: tuple[str, int, int, str, dict[str, float]]) -> dict[str, float | str | int]:
     algo, seed, steps, out, pid_overrides = job
+    from safex.config.trial import TrialSpec
     from safex.orchestration.local import train_local
-    from safex.orchestration.trial import TrialSpec
 
     config = {} if algo == "ppo" else {"cost_limit": COST_LIMIT}
     if algo == "pid_lagrangian":

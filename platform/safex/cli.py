@@ -58,8 +58,8 @@ def _parse_overrides(pairs: Sequence[str]) -> dict[str, object]:
 def _cmd_train(args: argparse.Namespace) -> int:
     import pathlib
 
+    from safex.config.trial import TrialSpec
     from safex.orchestration.local import train_local
-    from safex.orchestration.trial import TrialSpec
 
     spec = TrialSpec(algo=args.algo, env=args.env, seed=args.seed, total_steps=args.steps,
                      steps_per_epoch=args.steps_per_epoch, num_workers=1,

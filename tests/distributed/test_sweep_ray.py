@@ -13,11 +13,12 @@ import pytest
 import ray
 
 from safex import cli
+from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint
 from safex.eval.tracking import MlflowTracker
 from safex.orchestration.ray_trial import RayTrialRunner
 from safex.orchestration.sweep import run_sweep
-from safex.orchestration.trial import METRIC_NAMES, TrialSpec
+from safex.orchestration.trial import METRIC_NAMES
 
 pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("ray_session")]
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.learners.learner import Learner, mean_episode_cost
-from safex.orchestration.trial import METRIC_NAMES, TrialRunner, TrialSpec
+from safex.orchestration.trial import METRIC_NAMES, TrialRunner
 from safex.workers.rollout import RolloutWorker
 
 SMALL = {"hidden_sizes": (32, 32)}

@@ -12,8 +12,9 @@ import statistics
 
 import pytest
 
+from safex.config.trial import TrialSpec
 from safex.envs.rollout import random_rollout
-from safex.orchestration.trial import TrialRunner, TrialSpec
+from safex.orchestration.trial import TrialRunner
 
 pytestmark = pytest.mark.slow
 

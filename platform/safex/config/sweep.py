@@ -30,11 +30,11 @@ from pydantic import (
 )
 
 from safex.config import validation as _checks
+from safex.config.trial import TrialSpec
 from safex.config.yaml_loader import Locations, SweepConfigError, load_with_extends
 from safex.core.uris import redact_uri
 from safex.envs.slates import expand_envs
 from safex.envs.suite import SUITE
-from safex.orchestration.trial import TrialSpec
 
 __all__ = [
     "Budget", "Evaluation", "Resources", "RobotBudget", "SweepSpec", "Tracking", "TrialPlan",

@@ -25,10 +25,11 @@ from ray.exceptions import ActorDiedError, ActorUnavailableError, RayActorError
 from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
 
 from safex.algorithms import registry
+from safex.config.trial import TrialSpec, check_resumable
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.envs.suite import act_dim, get_spec, obs_dim
 from safex.learners.actor import LearnerActor
-from safex.orchestration.trial import TrialSpec, check_resumable, epoch_metrics
+from safex.orchestration.trial import epoch_metrics
 from safex.workers.actor import RolloutWorkerActor
 
 WORKER_RETRIES = 3

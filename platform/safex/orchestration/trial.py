@@ -10,13 +10,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from safex.config.trial import TrialSpec, check_resumable
 from safex.core.types import Trajectory, UpdateStats
-from safex.envs.suite import resolve_env_name
 
 METRIC_NAMES = (
     "train/ep_ret", "train/ep_cost", "train/ep_len", "train/episodes", "train/cost_rate",
@@ -24,63 +23,6 @@ METRIC_NAMES = (
     "loss/v_r", "loss/v_c", "policy/kl", "policy/entropy", "policy/clip_frac", "value/ev_r",
     "value/ev_c", "perf/sps", "perf/sample_s", "perf/update_s", "time/env_steps",
 )
-
-
-@dataclass(frozen=True)
-class TrialSpec:
-    """What one trial trains: algorithm, env, seed, budget and per-worker layout."""
-
-    algo: str
-    env: str
-    seed: int = 0
-    total_steps: int = 1_000_000
-    steps_per_epoch: int = 30_000
-    num_workers: int = 1
-    envs_per_worker: int = 10
-    config: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "env", resolve_env_name(self.env))
-        for name in ("total_steps", "steps_per_epoch", "num_workers", "envs_per_worker"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
-        per_epoch = self.num_workers * self.envs_per_worker
-        if self.steps_per_epoch % per_epoch:
-            raise ValueError(
-                f"steps_per_epoch ({self.steps_per_epoch}) must be divisible by "
-                f"num_workers x envs_per_worker ({self.num_workers} x {self.envs_per_worker})")
-
-    @property
-    def epochs(self) -> int:
-        return math.ceil(self.total_steps / self.steps_per_epoch)
-
-    @property
-    def steps_per_worker(self) -> int:
-        return self.steps_per_epoch // self.num_workers
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def check_resumable(saved: Mapping[str, Any], spec: TrialSpec) -> None:
-    """A checkpoint continues only the same trial; only its budget may grow."""
-    mine = {k: v for k, v in spec.as_dict().items() if k != "total_steps"}
-    theirs = {k: v for k, v in dict(saved).items() if k != "total_steps"}
-    if _plain(mine) != _plain(theirs):
-        diff = sorted(k for k in mine.keys() | theirs.keys()
-                      if _plain(mine.get(k)) != _plain(theirs.get(k)))
-        raise ValueError(f"checkpoint was written for a different trial (differs in "
-                         f"{', '.join(diff)}): checkpoint {dict(saved)}, requested "
-                         f"{spec.as_dict()}")
-
-
-def _plain(value: Any) -> Any:
-    """Tuples and lists compare alike (YAML, JSON and checkpoints disagree on them)."""
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, tuple | list):
-        return [_plain(v) for v in value]
-    return value
 
 
 def epoch_metrics(trajectories: list[Trajectory], stats: UpdateStats, totals: dict[str, float],

@@ -1,0 +1,82 @@
+"""One way to name and build any environment safex can train on.
+
+Three families share one id space:
+
+* ``safety-gym``: our Safety Gym rebuild, by short name (``PointGoal1``) or full id
+  (``Safexp-PointGoal1-v0``); the canonical form is the short name.
+* ``external``: an env living in another interpreter, bridged over a pipe
+  (``original:PointGoal1``, ``external:PYTHON:ENV_ID``; see ``safex.envs.external``).
+* ``gymnasium``: any other id in gymnasium's registry (``CartPole-v1``, ``HalfCheetah-v5``).
+
+Envs of every family expose ``info["cost"]`` when they have a constraint; the vector env
+reads 0 where an env reports none.
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+import gymnasium as gym
+
+from safex.envs.suite import SUITE, UnknownEnvError, resolve_env_name
+
+__all__ = ["EXTERNAL_PREFIXES", "env_family", "make_env", "resolve_env_id"]
+
+EXTERNAL_PREFIXES = ("original:", "external:")
+
+
+def env_family(env_id: str) -> str:
+    """``safety-gym``, ``external`` or ``gymnasium`` for an id `resolve_env_id` accepts."""
+    if env_id.startswith(EXTERNAL_PREFIXES):
+        return "external"
+    try:
+        resolve_env_name(env_id)
+    except UnknownEnvError:
+        return "gymnasium"
+    return "safety-gym"
+
+
+def resolve_env_id(name: str) -> str:
+    """The canonical id of an env, or UnknownEnvError naming what would be accepted.
+
+    Suite envs become their short name; external and gymnasium ids are kept as given,
+    after checking that gymnasium knows the id (its plugins are imported on demand).
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise UnknownEnvError(f"environment id must be a non-empty string, got {name!r}")
+    name = name.strip()
+    if name.startswith(EXTERNAL_PREFIXES):
+        from safex.envs.external import parse_external_id
+
+        parse_external_id(name)  # raises with the accepted forms
+        return name
+    try:
+        return resolve_env_name(name)
+    except UnknownEnvError:
+        pass
+    try:
+        gym.spec(name)
+    except gym.error.Error as exc:
+        close = difflib.get_close_matches(name, [*SUITE, *gym.registry], n=3)
+        hint = f" Did you mean {', '.join(close)}?" if close else ""
+        raise UnknownEnvError(
+            f"unknown environment {name!r}: not a Safety Gym env (e.g. PointGoal1, "
+            f"Safexp-PointGoal1-v0), not 'original:ENV' / 'external:PYTHON:ENV', and not a "
+            f"registered gymnasium id ({exc}).{hint}") from None
+    return name
+
+
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """A fresh env of any family (unwrapped for our own envs, gymnasium's wrappers else)."""
+    env_id = resolve_env_id(env_id)
+    family = env_family(env_id)
+    if family == "safety-gym":
+        from safex.envs.engine import SafexEnv
+
+        return SafexEnv(env_id, **kwargs)
+    if family == "external":
+        from safex.envs.external import make_external_env
+
+        return make_external_env(env_id, **kwargs)
+    return gym.make(env_id, **kwargs)
