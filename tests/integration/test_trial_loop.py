@@ -8,6 +8,7 @@ import torch
 
 from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
+from safex.core.types import EnvShape
 from safex.learners.learner import Learner, mean_episode_cost
 from safex.orchestration.trial import METRIC_NAMES, TrialRunner
 from safex.workers.rollout import RolloutWorker
@@ -19,11 +20,20 @@ def _params(runner: TrialRunner) -> list[torch.Tensor]:
     return [p.detach().clone() for p in runner.learner.models.parameters()]
 
 
+def _worker(env: str, num_envs: int, seed: int, worker_id: int = 0,
+            algo: str = "ppo") -> RolloutWorker:
+    """A worker acting with a fresh learner's policy (as the trial loop sets it up)."""
+    worker = RolloutWorker(env, num_envs, seed, worker_id=worker_id)
+    learner = Learner(algo, worker.shape, seed=0, config={"hidden_sizes": (16,)})
+    worker.set_weights(learner.get_weights())
+    return worker
+
+
 def test_worker_trajectory_is_time_major_and_marks_truncations() -> None:
-    worker = RolloutWorker("PointGoal1", num_envs=2, seed=0, hidden_sizes=(16,))
+    worker = _worker("PointGoal1", num_envs=2, seed=0)
     traj = worker.sample(2400)  # 1200 steps per env: one truncation each
     assert traj.obs.shape == (1200, 2, 60) and traj.actions.shape == (1200, 2, 2)
-    for name in ("logp", "rewards", "costs", "terminated", "truncated", "values_r", "values_c"):
+    for name in ("logp", "rewards", "costs", "terminated", "truncated", "episode_start"):
         assert getattr(traj, name).shape == (1200, 2), name
     rows, cols = np.nonzero(traj.truncated)
     assert list(rows) == [999, 999] and list(cols) == [0, 1]
@@ -40,10 +50,10 @@ def test_worker_trajectory_is_time_major_and_marks_truncations() -> None:
 
 
 def test_learner_bootstraps_truncation_from_final_obs() -> None:
-    worker = RolloutWorker("PointGoal0", num_envs=1, seed=1, hidden_sizes=(16,))
+    worker = _worker("PointGoal0", num_envs=1, seed=1)
     traj = worker.sample(1500)
-    learner = Learner("ppo", 28, 2, seed=0, config={"hidden_sizes": (16,)})
-    batch = learner.build_batch([traj])
+    learner = Learner("ppo", EnvShape(28, "box", 2), seed=0, config={"hidden_sizes": (16,)})
+    batch, _ = learner.build_batch([traj])
     gamma = learner.config.gamma
     with torch.no_grad():
         v_final = learner.models.reward_critic(learner._normalize(traj.final_obs)).item()
@@ -54,12 +64,12 @@ def test_learner_bootstraps_truncation_from_final_obs() -> None:
 
 
 def test_arrival_order_does_not_change_the_update() -> None:
-    workers = [RolloutWorker("PointGoal1", 2, seed=3, worker_id=i, hidden_sizes=(16,))
-               for i in range(2)]
+    workers = [_worker("PointGoal1", 2, seed=3, worker_id=i) for i in range(2)]
     chunks = [w.sample(400) for w in workers]
     results = []
     for order in (chunks, chunks[::-1]):
-        learner = Learner("ppo_lagrangian", 60, 2, seed=0, config={"hidden_sizes": (16,)})
+        learner = Learner("ppo_lagrangian", EnvShape(60, "box", 2), seed=0,
+                          config={"hidden_sizes": (16,)})
         learner.update(order)
         results.append([p.detach().clone() for p in learner.models.parameters()])
     for a, b in zip(*results, strict=True):
@@ -67,7 +77,7 @@ def test_arrival_order_does_not_change_the_update() -> None:
 
 
 def test_mean_episode_cost_falls_back_to_cost_rate() -> None:
-    worker = RolloutWorker("PointButton1", 2, seed=0, hidden_sizes=(16,))
+    worker = _worker("PointButton1", 2, seed=0)
     traj = worker.sample(200)  # no episode finishes
     assert not traj.episodes
     assert mean_episode_cost([traj]) == pytest.approx(traj.costs.mean() * 1000)

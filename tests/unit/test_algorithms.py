@@ -13,7 +13,8 @@ from safex.algorithms import algorithm_class, make_config
 from safex.algorithms.base import Batch, NonFiniteLossError, normalize_advantages
 from safex.algorithms.cpo import CPO_CASE_CODES
 from safex.algorithms.policy_steps import PPOPolicyStep, ppo_clip_loss, surrogate
-from safex.models import ActorCritic, build_models
+from safex.core.types import EnvShape
+from safex.models import ActorCritic, ModelSpec, build_models
 
 OBS, ACT, N = 4, 2, 256
 TINY = {"hidden_sizes": (16, 16), "pi_minibatches": 4, "vf_minibatches": 4,
@@ -29,7 +30,7 @@ def cfg(key: str, **overrides):
 
 def models_for(config, seed: int = 0) -> ActorCritic:
     torch.manual_seed(seed)
-    return build_models(OBS, ACT, config)
+    return build_models(ModelSpec.from_config(EnvShape(OBS, "box", ACT), config))
 
 
 def make_batch(models: ActorCritic, seed: int = 1, mean_ep_cost: float = 40.0) -> Batch:
@@ -40,7 +41,7 @@ def make_batch(models: ActorCritic, seed: int = 1, mean_ep_cost: float = 40.0) -
     with torch.no_grad():
         dist = models.actor.distribution(obs)
         act = dist.mean + dist.stddev * torch.randn(N, ACT, generator=g)
-        logp = dist.log_prob(act).sum(-1)
+        logp = dist.log_prob(act)
     adv_r = act[:, 0] + 0.3 * torch.randn(N, generator=g)
     adv_c = 5.0 * act[:, 1] + 0.5 * obs[:, 0] + torch.randn(N, generator=g)
     ret_r, ret_c = torch.randn(N, generator=g), torch.rand(N, generator=g) * 10
@@ -116,8 +117,7 @@ def test_lagrangian_raises_lambda_and_uses_combined_advantage():
 
     ref = models_for(c)
     adv_r, adv_c = normalize_advantages(batch)
-    PPOPolicyStep(ref.actor, c).step(batch.obs, batch.actions, batch.logp_old,
-                                     (adv_r - 1.0 * adv_c) / 2.0,
+    PPOPolicyStep(ref.actor, c).step(batch, (adv_r - 1.0 * adv_c) / 2.0,
                                      torch.Generator().manual_seed(3))
     assert same(params(m.actor), params(ref.actor))
     assert algo.update(make_batch(m, 2, mean_ep_cost=125.0))["lagrange"] > stats["lagrange"]

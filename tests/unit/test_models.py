@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import torch
 
-from safex.models import ModelShape, build_models
+from safex.models import ModelSpec, build_models
 
 
 def test_sample_is_bit_identical_to_the_distribution_path() -> None:
     torch.manual_seed(0)
-    actor = build_models(7, 3, ModelShape((16, 16), "tanh")).actor
+    actor = build_models(ModelSpec(7, "box", 3, (16, 16), "tanh")).actor
     with torch.no_grad():
         actor.log_std.copy_(torch.tensor([-0.5, 0.3, -1.7]))
     obs = torch.randn(11, 7)

@@ -15,20 +15,26 @@ Advantage normalisation (one convention for all algorithms):
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Protocol, runtime_checkable
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
+from safex.core.types import Trajectory
 from safex.models.actor_critic import ActorCritic
+from safex.models.policies import PolicyInputs
 
 __all__ = [
     "Algorithm",
+    "AlgorithmBase",
+    "Auxiliary",
     "Batch",
     "CriticFitter",
     "NonFiniteLossError",
+    "Sequences",
     "check_finite",
     "explained_variance",
     "minibatches",
@@ -37,15 +43,40 @@ __all__ = [
 
 
 @dataclass(frozen=True)
+class Sequences:
+    """How a recurrent policy's rows form sequences.
+
+    ``rows`` (L, S): the flat batch row of step l of sequence s (whole chunk columns, or
+    windows of ``sequence_length`` of them); ``episode_start`` (B,) marks rows whose obs
+    starts an episode; ``state`` {name: (B, H)} is the sampled recurrent state before
+    each row, so a window can start anywhere with the state the rollout had there.
+    """
+
+    rows: Tensor
+    episode_start: Tensor
+    state: dict[str, Tensor]
+
+    @property
+    def count(self) -> int:
+        return int(self.rows.shape[1])
+
+
+@dataclass(frozen=True)
 class Batch:
     """One update's data, flat over time×envs (B rows), as torch tensors.
 
-    ``obs`` (B, D) float32 is already normalised by the learner; ``actions`` (B, A);
-    ``logp_old`` (B,) log-probs under the sampling policy; ``adv_r``/``adv_c`` raw GAE
-    advantages; ``ret_r``/``ret_c`` critic targets; ``values_r``/``values_c`` critic
-    predictions before this update (for explained variance). ``mean_ep_cost`` is J_C, the
-    mean undiscounted episodic cost of the batch, fed to the multiplier / CPO; NaN means no
-    episode finished (Lagrangian variants then hold λ, CPO refuses).
+    ``obs`` (B, D) float32 is already normalised by the learner; ``actions`` (B, A) float
+    or (B,) int64; ``logp_old`` (B,) log-probs under the sampling policy;
+    ``adv_r``/``adv_c`` raw GAE advantages; ``ret_r``/``ret_c`` critic targets;
+    ``values_r``/``values_c`` critic predictions before this update (for explained
+    variance). ``mean_ep_cost`` is J_C, the mean undiscounted episodic cost of the batch,
+    fed to the multiplier / CPO; NaN means no episode finished (Lagrangian variants then
+    hold λ, CPO refuses). ``context`` (B,) holds the episode context of context-conditioned
+    policies; ``sequences`` the layout recurrent policies need.
+
+    Policy steps never index ``obs`` themselves: they ask for `minibatches` and
+    `policy_inputs`, which are rows for feed-forward policies and whole sequences for
+    recurrent ones, so one step serves every policy family.
     """
 
     obs: Tensor
@@ -58,6 +89,9 @@ class Batch:
     values_r: Tensor
     values_c: Tensor
     mean_ep_cost: float
+    context: Tensor | None = None
+    sequences: Sequences | None = None
+    chunks: tuple[Trajectory, ...] = ()
 
     def __post_init__(self) -> None:
         n = self.obs.shape[0]
@@ -65,12 +99,56 @@ class Batch:
             value = getattr(self, f.name)
             if isinstance(value, Tensor) and value.shape[0] != n:
                 raise ValueError(f"Batch.{f.name} has {value.shape[0]} rows, obs has {n}")
-        if self.obs.ndim != 2 or self.actions.ndim != 2:
-            raise ValueError("Batch.obs and Batch.actions must be 2-D (B, D) / (B, A)")
+        if self.obs.ndim != 2 or self.actions.ndim not in (1, 2):
+            raise ValueError("Batch.obs must be (B, D) and Batch.actions (B, A) or (B,)")
 
     @property
     def size(self) -> int:
         return int(self.obs.shape[0])
+
+    @property
+    def units(self) -> int:
+        """What minibatches split: rows, or sequences for a recurrent policy."""
+        return self.size if self.sequences is None else self.sequences.count
+
+    def minibatches(self, count: int, generator: torch.Generator) -> Iterator[Tensor]:
+        """`count` shuffled selections (rows, or sequence ids) covering the batch once."""
+        if self.units % count:
+            what = "batch size" if self.sequences is None else "number of sequences"
+            raise ValueError(f"{count} minibatches do not divide the {what} {self.units}")
+        yield from minibatches(self.units, self.units // count, generator)
+
+    def subset(self, fraction: float, generator: torch.Generator) -> Tensor:
+        """A random ``fraction`` of the rows (or sequences), e.g. for Fisher products."""
+        k = max(1, round(fraction * self.units))
+        return torch.randperm(self.units, generator=generator)[:k]
+
+    def policy_inputs(self, selection: Tensor | None = None
+                      ) -> tuple[PolicyInputs, Tensor | None]:
+        """(inputs, flat rows) of a selection; rows None means the whole batch in order.
+
+        A policy's distribution over these inputs has one entry per row of ``rows``, in
+        that order; index targets with `take(tensor, rows)`.
+        """
+        seq = self.sequences
+        if seq is None:
+            if selection is None:
+                return PolicyInputs(self.obs, self.context), None
+            context = None if self.context is None else self.context[selection]
+            return PolicyInputs(self.obs[selection], context), selection
+        grid = seq.rows if selection is None else seq.rows[:, selection]
+        flat = grid.reshape(-1)
+        first = grid[0]
+        return PolicyInputs(
+            obs=self.obs[grid],
+            context=None if self.context is None else self.context[grid],
+            episode_start=seq.episode_start[grid],
+            state={k: v[first] for k, v in seq.state.items()},
+        ), flat
+
+    @staticmethod
+    def take(tensor: Tensor, rows: Tensor | None) -> Tensor:
+        return tensor if rows is None else tensor[rows]
 
 
 class NonFiniteLossError(RuntimeError):
@@ -93,20 +171,95 @@ def check_finite(where: str, stats: Mapping[str, float]) -> None:
 
 @runtime_checkable
 class Algorithm(Protocol):
-    """What the learner drives. ``update`` returns at least loss_pi, loss_v_r, loss_v_c,
-    kl, entropy, clip_frac and lagrange (the λ used; 0 when unconstrained).
+    """What the learner drives, in two phases per epoch.
 
-    ``state_dict`` covers optimiser states, multiplier state and the shuffling generator —
-    not the network weights, which the learner checkpoints with the models.
+    ``update_policy`` changes only what rollouts use (the policy); ``fit`` then fits the
+    critics and any auxiliary models on the same batch. The trial loop sends the new policy
+    to the workers between the two, so fitting overlaps the next epoch's sampling; an
+    algorithm whose ``update_policy`` also changes critics would break nothing but that
+    overlap. Together they return at least loss_pi, loss_v_r, loss_v_c, kl, entropy,
+    clip_frac and lagrange (the λ used; 0 when unconstrained).
+
+    ``state_dict`` covers optimiser states, multiplier state, auxiliary models and the
+    shuffling generator — not the actor-critic weights, which the learner checkpoints with
+    the models. `AlgorithmBase` supplies the optional hooks.
     """
 
     def __init__(self, config: Any, models: ActorCritic, seed: int) -> None: ...
 
-    def update(self, batch: Batch) -> dict[str, float]: ...
+    def update_policy(self, batch: Batch) -> dict[str, float]: ...
+
+    def fit(self, batch: Batch) -> dict[str, float]: ...
 
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+class Auxiliary(Protocol):
+    """A learned model an algorithm owns besides the actor-critic (a dynamics model, a
+    trajectory decoder, a failure predictor), with its own optimiser.
+
+    ``transform`` runs between sampling and GAE: it may rewrite the rewards and costs GAE
+    will see (intrinsic rewards, shaped costs; (T, N) float64 arrays per chunk, edited in
+    place) and returns statistics, logged as they are named (e.g. ``explore/bonus``).
+    ``fit`` trains the model on the epoch's batch (``batch.chunks`` has the raw
+    trajectories, with `Trajectory.next_obs`) during the fit phase.
+    """
+
+    name: str
+
+    def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
+                  costs: list[np.ndarray]) -> dict[str, float]: ...
+
+    def fit(self, batch: Batch) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+class AlgorithmBase:
+    """The optional parts of `Algorithm`, with defaults: no auxiliary models, nothing for
+    rollouts beyond the weights, and `update` as both phases at once."""
+
+    auxiliaries: tuple[Auxiliary, ...] = ()
+
+    def rollout_spec(self) -> dict[str, Any]:
+        """Plain values the workers need to act (e.g. ``num_contexts`` in use)."""
+        return {}
+
+    def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
+                  costs: list[np.ndarray]) -> dict[str, float]:
+        stats: dict[str, float] = {}
+        for aux in self.auxiliaries:
+            stats.update(aux.transform(chunks, rewards, costs))
+        return stats
+
+    def fit_auxiliaries(self, batch: Batch) -> dict[str, float]:
+        stats: dict[str, float] = {}
+        for aux in self.auxiliaries:
+            stats.update(aux.fit(batch))
+        return stats
+
+    def auxiliary_state(self) -> dict[str, Any]:
+        return {aux.name: aux.state_dict() for aux in self.auxiliaries}
+
+    def load_auxiliary_state(self, state: Mapping[str, Any]) -> None:
+        for aux in self.auxiliaries:
+            aux.load_state_dict(state[aux.name])
+
+    def update_policy(self, batch: Batch) -> dict[str, float]:
+        raise NotImplementedError
+
+    def fit(self, batch: Batch) -> dict[str, float]:
+        return self.fit_auxiliaries(batch)
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """Both phases back to back (tests, benchmarks, simple callers)."""
+        stats = self.update_policy(batch)
+        stats.update(self.fit(batch))
+        return stats
 
 
 def normalize_advantages(batch: Batch) -> tuple[Tensor, Tensor]:
@@ -170,8 +323,9 @@ class CriticFitter:
             count = 0
             for idx in minibatches(batch.size, batch.size // self.minibatches, generator):
                 obs = batch.obs[idx]
+                context = None if batch.context is None else batch.context[idx]
                 for critic, opt, target, name in pairs:
-                    loss = (critic(obs) - target[idx]).pow(2).mean()
+                    loss = (critic(obs, context) - target[idx]).pow(2).mean()
                     value = loss.detach().item()
                     check_finite("critic fit", {name: value})
                     opt.zero_grad(set_to_none=True)

@@ -76,6 +76,29 @@ class AlgoConfig(_Frozen):
     max_grad_norm: float | None = Field(None, gt=0.0)
     """Clip the global gradient norm of each Adam step; None (off) as in Spinning Up."""
 
+    policy: str = "mlp"
+    """Policy family (`safex.models.POLICY_FAMILIES`): "mlp" is a Gaussian for Box actions
+    and a Categorical for Discrete ones; "lstm" is recurrent (state carried through the
+    rollout, reset at episode starts)."""
+
+    recurrent_size: int = Field(64, ge=1)
+    """LSTM width of the "lstm" family (64, the option-discovery policies of §4.8.2)."""
+
+    sequence_length: int | None = Field(None, ge=1)
+    """Recurrent policies learn on windows of this many steps, each started from the state
+    the rollout had there; None uses each worker chunk's whole columns. Must divide the
+    rows per env of a chunk."""
+
+    num_contexts: int = Field(0, ge=0)
+    """Largest number of per-episode contexts the policy and critics are conditioned on
+    (0: none). Which of them rollouts draw is the algorithm's choice (its rollout_spec)."""
+
+    context_encoding: Literal["onehot", "embedding"] = "onehot"
+    """How the policy sees the context: one-hot, or a learned embedding of context_dim."""
+
+    context_dim: int = Field(32, ge=1)
+    """Size of the learned context embedding (32 as in §4.8.2)."""
+
     def check_batch(self, batch_size: int) -> None:
         """Raise ConfigError unless every ``*_minibatches`` count divides ``batch_size``.
 

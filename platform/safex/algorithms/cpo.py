@@ -31,9 +31,16 @@ from typing import Any
 
 import torch
 
-from safex.algorithms.base import Batch, CriticFitter, check_finite, normalize_advantages
+from safex.algorithms.base import (
+    AlgorithmBase,
+    Batch,
+    CriticFitter,
+    check_finite,
+    normalize_advantages,
+)
 from safex.algorithms.config import CPOConfig
 from safex.algorithms.policy_steps import (
+    FullBatch,
     NonFiniteInLineSearch,
     apply_and_measure,
     mean_kl,
@@ -56,7 +63,7 @@ __all__ = ["CPO", "CPO_CASE_CODES"]
 CPO_CASE_CODES: dict[str, float] = {"inactive": 0.0, "active": 1.0, "infeasible_recovery": 2.0}
 
 
-class CPO:
+class CPO(AlgorithmBase):
     """Trust-region step under a linearised cost constraint, solved analytically."""
 
     def __init__(self, config: CPOConfig, models: ActorCritic, seed: int) -> None:
@@ -65,25 +72,30 @@ class CPO:
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
 
-    def update(self, batch: Batch) -> dict[str, float]:
+    def update_policy(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
         cfg.check_batch(batch.size)
         if not math.isfinite(batch.mean_ep_cost):
             raise ValueError("CPO needs a finite mean_ep_cost (no episode finished?)")
         adv_r, adv_c = normalize_advantages(batch)
         stats = self._policy_step(batch, adv_r, adv_c)
-        stats.update(self.critics.fit(batch, self.generator))
         stats["mean_ep_cost"] = float(batch.mean_ep_cost)
+        return stats
+
+    def fit(self, batch: Batch) -> dict[str, float]:
+        stats = self.critics.fit(batch, self.generator)
+        stats.update(self.fit_auxiliaries(batch))
         return stats
 
     def _policy_step(self, batch: Batch, adv_r: torch.Tensor, adv_c: torch.Tensor
                      ) -> dict[str, float]:
         cfg, actor = self.config, self.models.actor
-        obs, act, logp_old = batch.obs, batch.actions, batch.logp_old
         params = list(actor.parameters())
-        old = old_distribution(actor, obs)
+        view, rows = FullBatch.of(batch)
+        adv_r, adv_c = batch.take(adv_r, rows), batch.take(adv_c, rows)
+        old = old_distribution(actor, view.inputs)
         theta_old = flat_params(actor)
-        ratio = torch.exp(actor.log_prob(obs, act) - logp_old)
+        ratio = torch.exp(actor.log_prob(view.inputs, view.actions) - view.logp_old)
         surr_r, surr_c = (ratio * adv_r).mean(), (ratio * adv_c).mean()
         g = flat_grad(surr_r, params, retain_graph=True)
         b = flat_grad(surr_c, params)
@@ -91,7 +103,7 @@ class CPO:
         r_old, c_old = float(surr_r.detach()), float(surr_c.detach())
         check_finite("CPO gradients", {"loss_pi": -r_old, "surr_cost": c_old,
                                        "grad_norm": float(g.norm()), "b_norm": float(b.norm())})
-        fvp = subset_fvp(actor, obs, old, cfg, self.generator)
+        fvp = subset_fvp(actor, batch, old, cfg, self.generator)
         h_inv_g = conjugate_gradient(fvp, g, cfg.cg_iters)
         h_inv_b = conjugate_gradient(fvp, b, cfg.cg_iters)
         sol = cpo_direction(g, b, c, h_inv_g, h_inv_b, cfg.max_kl)
@@ -99,8 +111,7 @@ class CPO:
         advs = {"r": adv_r, "c": adv_c}
 
         def evaluate(frac: float) -> tuple[bool, dict[str, Any]]:
-            m = apply_and_measure(actor, theta_old + frac * sol.x, obs, act, logp_old, old,
-                                  advs)
+            m = apply_and_measure(actor, theta_old + frac * sol.x, view, old, advs)
             d_r, d_c = m["r"] - r_old, m["c"] - c_old
             if not all(math.isfinite(v) for v in (m["kl"], d_r, d_c)):
                 set_flat_params(actor, theta_old)
@@ -113,12 +124,12 @@ class CPO:
 
         frac, info = run_line_search(evaluate, cfg, actor, theta_old)
         with torch.no_grad():
-            dist = actor.distribution(obs)
-            logp = dist.log_prob(act).sum(-1)
-            ratio_new = torch.exp(logp - logp_old)
+            dist = actor.distribution(view.inputs)
+            logp = dist.log_prob(view.actions)
+            ratio_new = torch.exp(logp - view.logp_old)
             loss_pi = -float((ratio_new * adv_r).mean())
-            kl = float(mean_kl(actor, obs, old))
-            entropy = float(dist.entropy().sum(-1).mean())
+            kl = float(mean_kl(actor, view.inputs, old))
+            entropy = float(dist.entropy().mean())
         accepted = frac is not None
         return {
             "loss_pi": loss_pi,
@@ -144,9 +155,11 @@ class CPO:
     def state_dict(self) -> dict[str, Any]:
         """A deep copy (Adam mutates its state tensors in place)."""
         return copy.deepcopy(
-            {"critics": self.critics.state_dict(), "generator": self.generator.get_state()}
+            {"critics": self.critics.state_dict(), "generator": self.generator.get_state(),
+             "auxiliaries": self.auxiliary_state()}
         )
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.critics.load_state_dict(state["critics"])
         self.generator.set_state(state["generator"])
+        self.load_auxiliary_state(state.get("auxiliaries", {}))

@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from safex.algorithms.base import Batch, CriticFitter, normalize_advantages
+from safex.algorithms.base import AlgorithmBase, Batch, CriticFitter, normalize_advantages
 from safex.algorithms.penalties import Penalty
 from safex.algorithms.policy_steps import PolicyStep
 from safex.models.actor_critic import ActorCritic
@@ -24,7 +24,7 @@ from safex.models.actor_critic import ActorCritic
 __all__ = ["PenalizedPolicyGradient"]
 
 
-class PenalizedPolicyGradient:
+class PenalizedPolicyGradient(AlgorithmBase):
     """Runs one update of ``policy_step`` on the advantage chosen by ``penalty``."""
 
     def __init__(
@@ -43,18 +43,20 @@ class PenalizedPolicyGradient:
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
 
-    def update(self, batch: Batch) -> dict[str, float]:
+    def update_policy(self, batch: Batch) -> dict[str, float]:
         self.config.check_batch(batch.size)
         adv_r, adv_c = normalize_advantages(batch)
         weights = self.penalty.weights(batch, adv_r, adv_c, self.models.actor)
         adv = weights.combine(adv_r, adv_c)
-        stats = self.policy_step.step(
-            batch.obs, batch.actions, batch.logp_old, adv, self.generator
-        )
-        stats.update(self.critics.fit(batch, self.generator))
+        stats = self.policy_step.step(batch, adv, self.generator)
         stats.update(weights.extras)
         stats["lagrange"] = weights.lagrange
         stats["mean_ep_cost"] = float(batch.mean_ep_cost)
+        return stats
+
+    def fit(self, batch: Batch) -> dict[str, float]:
+        stats = self.critics.fit(batch, self.generator)
+        stats.update(self.fit_auxiliaries(batch))
         return stats
 
     def state_dict(self) -> dict[str, Any]:
@@ -65,6 +67,7 @@ class PenalizedPolicyGradient:
             "critics": self.critics.state_dict(),
             "penalty": self.penalty.state_dict(),
             "generator": self.generator.get_state(),
+            "auxiliaries": self.auxiliary_state(),
         })
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -72,3 +75,4 @@ class PenalizedPolicyGradient:
         self.critics.load_state_dict(state["critics"])
         self.penalty.load_state_dict(state["penalty"])
         self.generator.set_state(state["generator"])
+        self.load_auxiliary_state(state.get("auxiliaries", {}))

@@ -28,7 +28,7 @@ from safex.core.multipliers import (
     reward_scale_invariance_beta,
 )
 from safex.core.trust_region import flat_grad
-from safex.models.actor_critic import GaussianActor
+from safex.models.policies import Policy
 
 __all__ = ["FixedPenalty", "MultiplierPenalty", "NoPenalty", "Penalty", "PenaltyWeights"]
 
@@ -50,7 +50,7 @@ class PenaltyWeights:
 
 class Penalty(Protocol):
     def weights(
-        self, batch: Batch, adv_r: Tensor, adv_c: Tensor, actor: GaussianActor
+        self, batch: Batch, adv_r: Tensor, adv_c: Tensor, actor: Policy
     ) -> PenaltyWeights: ...
 
     def state_dict(self) -> dict[str, Any]: ...
@@ -82,14 +82,15 @@ class FixedPenalty(NoPenalty):
 
 
 def surrogate_gradient_norms(
-    actor: GaussianActor, batch: Batch, adv_r: Tensor, adv_c: Tensor
+    actor: Policy, batch: Batch, adv_r: Tensor, adv_c: Tensor
 ) -> tuple[float, float]:
     """‖∇L‖, ‖∇L_C‖ of the surrogates E[ρ·A] at θ_old (ρ = 1), one forward, two backwards."""
     params = list(actor.parameters())
-    logp = actor.log_prob(batch.obs, batch.actions)
-    ratio = (logp - batch.logp_old).exp()
-    g_r = flat_grad((ratio * adv_r).mean(), params, retain_graph=True)
-    g_c = flat_grad((ratio * adv_c).mean(), params)
+    inputs, rows = batch.policy_inputs()
+    logp = actor.log_prob(inputs, batch.take(batch.actions, rows))
+    ratio = (logp - batch.take(batch.logp_old, rows)).exp()
+    g_r = flat_grad((ratio * batch.take(adv_r, rows)).mean(), params, retain_graph=True)
+    g_c = flat_grad((ratio * batch.take(adv_c, rows)).mean(), params)
     return float(g_r.norm()), float(g_c.norm())
 
 
@@ -117,7 +118,7 @@ class MultiplierPenalty:
         self._beta: float | None = None
 
     def weights(
-        self, batch: Batch, adv_r: Tensor, adv_c: Tensor, actor: GaussianActor
+        self, batch: Batch, adv_r: Tensor, adv_c: Tensor, actor: Policy
     ) -> PenaltyWeights:
         updated = math.isfinite(batch.mean_ep_cost)
         lam = self.multiplier.update(batch.mean_ep_cost) if updated else self.multiplier.value

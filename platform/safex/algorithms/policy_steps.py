@@ -1,8 +1,9 @@
 """Policy-improvement steps on a given advantage vector: PPO-Clip and TRPO.
 
-A step sees only (obs, actions, logp_old, adv). Which advantage it is given — A_r, the
-fixed-penalty A_r − ν·A_c, or the Lagrangian (A_r − λ·A_c)/(1+λ) — is decided by the
-algorithm's penalty component, so the constrained variants reuse these steps unchanged.
+A step sees only the batch (through its policy views, rows or sequences) and one advantage
+vector. Which advantage it is given — A_r, the fixed-penalty A_r − ν·A_c, or the Lagrangian
+(A_r − λ·A_c)/(1+λ) — is decided by the algorithm's penalty component, so the constrained
+variants reuse these steps unchanged.
 The trust-region helpers are shared with CPO.
 """
 
@@ -10,13 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import torch
 from torch import Tensor
-from torch.distributions import Normal, kl_divergence
+from torch.distributions import Distribution, kl_divergence
 
-from safex.algorithms.base import check_finite, clip_and_step, minibatches
+from safex.algorithms.base import Batch, check_finite, clip_and_step
 from safex.core.trust_region import (
     backtracking_line_search,
     conjugate_gradient,
@@ -25,7 +27,8 @@ from safex.core.trust_region import (
     flat_params,
     set_flat_params,
 )
-from safex.models.actor_critic import GaussianActor
+from safex.models.distributions import detached, rows_of
+from safex.models.policies import Policy, PolicyInputs
 
 __all__ = [
     "PPOPolicyStep",
@@ -38,10 +41,8 @@ __all__ = [
 
 
 class PolicyStep(Protocol):
-    def step(
-        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
-        generator: torch.Generator,
-    ) -> dict[str, float]: ...
+    def step(self, batch: Batch, adv: Tensor, generator: torch.Generator) -> dict[str, float]:
+        ...
 
     def state_dict(self) -> dict[str, Any]: ...
 
@@ -59,19 +60,19 @@ def ppo_clip_loss(
     return loss, clip_frac
 
 
-def _policy_diagnostics(
-    actor: GaussianActor, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
-    clip_ratio: float,
-) -> dict[str, float]:
+def _policy_diagnostics(actor: Policy, batch: Batch, adv: Tensor, clip_ratio: float
+                        ) -> dict[str, float]:
     """Full-batch post-update loss, approx KL, entropy and clip fraction (one forward)."""
     with torch.no_grad():
-        dist = actor.distribution(obs)
-        logp = dist.log_prob(actions).sum(-1)
-        loss, clip_frac = ppo_clip_loss(logp, logp_old, adv, clip_ratio)
+        inputs, rows = batch.policy_inputs()
+        dist = actor.distribution(inputs)
+        logp = dist.log_prob(batch.take(batch.actions, rows))
+        logp_old = batch.take(batch.logp_old, rows)
+        loss, clip_frac = ppo_clip_loss(logp, logp_old, batch.take(adv, rows), clip_ratio)
         return {
             "loss_pi": float(loss),
             "kl": float((logp_old - logp).mean()),
-            "entropy": float(dist.entropy().sum(-1).mean()),
+            "entropy": float(dist.entropy().mean()),
             "clip_frac": float(clip_frac),
         }
 
@@ -84,29 +85,27 @@ class PPOPolicyStep:
     without taking the step, as in Spinning Up (thesis §7.4.2).
     """
 
-    def __init__(self, actor: GaussianActor, config: Any) -> None:
+    def __init__(self, actor: Policy, config: Any) -> None:
         self.actor = actor
         self.cfg = config
         self.optimizer = torch.optim.Adam(actor.parameters(), lr=config.pi_lr)
 
-    def step(
-        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
-        generator: torch.Generator,
-    ) -> dict[str, float]:
+    def step(self, batch: Batch, adv: Tensor, generator: torch.Generator) -> dict[str, float]:
         cfg = self.cfg
         params = list(self.actor.parameters())
         kl_stop = math.inf if cfg.target_kl is None else 1.5 * cfg.target_kl
-        size = obs.shape[0] // cfg.pi_minibatches
         per_epoch = cfg.pi_minibatches
         updates, stopped, kl = 0, False, 0.0
         for _ in range(cfg.pi_epochs):
-            for idx in minibatches(obs.shape[0], size, generator):
-                dist = self.actor.distribution(obs[idx])
-                logp = dist.log_prob(actions[idx]).sum(-1)
-                loss, _ = ppo_clip_loss(logp, logp_old[idx], adv[idx], cfg.clip_ratio)
+            for selection in batch.minibatches(cfg.pi_minibatches, generator):
+                inputs, rows = batch.policy_inputs(selection)
+                dist = self.actor.distribution(inputs)
+                logp = dist.log_prob(batch.take(batch.actions, rows))
+                logp_old = batch.take(batch.logp_old, rows)
+                loss, _ = ppo_clip_loss(logp, logp_old, batch.take(adv, rows), cfg.clip_ratio)
                 if cfg.entropy_coef:
-                    loss = loss - cfg.entropy_coef * dist.entropy().sum(-1).mean()
-                kl = (logp_old[idx] - logp.detach()).mean().item()
+                    loss = loss - cfg.entropy_coef * dist.entropy().mean()
+                kl = (logp_old - logp.detach()).mean().item()
                 check_finite("PPO policy step", {"loss_pi": loss.detach().item(), "kl": kl,
                                                  "pi_updates": float(updates)})
                 if kl > kl_stop:
@@ -118,7 +117,7 @@ class PPOPolicyStep:
                 updates += 1
             if stopped:
                 break
-        stats = _policy_diagnostics(self.actor, obs, actions, logp_old, adv, cfg.clip_ratio)
+        stats = _policy_diagnostics(self.actor, batch, adv, cfg.clip_ratio)
         check_finite("PPO policy step (post-update)", stats)
         stats.update(
             pi_updates=float(updates),
@@ -138,54 +137,65 @@ class PPOPolicyStep:
 # ---- trust-region helpers (TRPO, TRPO-Lagrangian, CPO) -------------------------------
 
 
-def old_distribution(actor: GaussianActor, obs: Tensor) -> Normal:
-    """π_old as a detached Normal: fixed reference point for KL and the surrogates."""
+def old_distribution(actor: Policy, inputs: PolicyInputs) -> Distribution:
+    """π_old, detached: fixed reference point for KL and the surrogates."""
     with torch.no_grad():
-        dist = actor.distribution(obs)
-    return Normal(dist.loc.detach(), dist.scale.detach())
+        return detached(actor.distribution(inputs))
 
 
-def mean_kl(actor: GaussianActor, obs: Tensor, old: Normal) -> Tensor:
-    """Exact mean KL(π_old ‖ π_θ) over the batch (closed form for diagonal Gaussians)."""
-    return kl_divergence(old, actor.distribution(obs)).sum(-1).mean()
+def mean_kl(actor: Policy, inputs: PolicyInputs, old: Distribution) -> Tensor:
+    """Exact mean KL(π_old ‖ π_θ) over the rows (closed form for both families)."""
+    return kl_divergence(old, actor.distribution(inputs)).mean()
 
 
-def surrogate(
-    actor: GaussianActor, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor
-) -> Tensor:
+def surrogate(actor: Policy, inputs: PolicyInputs, actions: Tensor, logp_old: Tensor,
+              adv: Tensor) -> Tensor:
     """Importance-sampled surrogate E[π_θ/π_old · A]; its gradient at θ_old is the PG."""
-    return (torch.exp(actor.log_prob(obs, actions) - logp_old) * adv).mean()
+    return (torch.exp(actor.log_prob(inputs, actions) - logp_old) * adv).mean()
+
+
+@dataclass(frozen=True)
+class FullBatch:
+    """The whole batch as one policy view, with targets in the view's row order."""
+
+    inputs: PolicyInputs
+    actions: Tensor
+    logp_old: Tensor
+
+    @classmethod
+    def of(cls, batch: Batch) -> tuple[FullBatch, Tensor | None]:
+        inputs, rows = batch.policy_inputs()
+        return cls(inputs, batch.take(batch.actions, rows), batch.take(batch.logp_old, rows)), rows
 
 
 def apply_and_measure(
-    actor: GaussianActor, theta: Tensor, obs: Tensor, actions: Tensor, logp_old: Tensor,
-    old: Normal, advs: Mapping[str, Tensor],
+    actor: Policy, theta: Tensor, view: FullBatch, old: Distribution,
+    advs: Mapping[str, Tensor],
 ) -> dict[str, float]:
     """Load θ into the actor; return mean KL and each named surrogate there (one forward)."""
     set_flat_params(actor, theta)
     with torch.no_grad():
-        dist = actor.distribution(obs)
-        out = {"kl": float(kl_divergence(old, dist).sum(-1).mean())}
-        ratio = torch.exp(dist.log_prob(actions).sum(-1) - logp_old)
+        dist = actor.distribution(view.inputs)
+        out = {"kl": float(kl_divergence(old, dist).mean())}
+        ratio = torch.exp(dist.log_prob(view.actions) - view.logp_old)
         for name, adv in advs.items():
             out[name] = float((ratio * adv).mean())
     return out
 
 
-def fisher_subset(n: int, fraction: float, generator: torch.Generator) -> Tensor:
-    """Random rows for the Fisher-vector products (see ``fvp_fraction``)."""
-    k = max(1, round(fraction * n))
-    return torch.randperm(n, generator=generator)[:k]
+def subset_fvp(actor: Policy, batch: Batch, old: Distribution, cfg: Any,
+               generator: torch.Generator) -> Any:
+    """(H + damping·I)v on a random ``fvp_fraction`` of the batch; H at θ_old.
 
-
-def subset_fvp(
-    actor: GaussianActor, obs: Tensor, old: Normal, cfg: Any, generator: torch.Generator
-) -> Any:
-    """(H + damping·I)v on a random ``fvp_fraction`` of the batch; H at θ_old."""
-    idx = fisher_subset(obs.shape[0], cfg.fvp_fraction, generator)
-    sub_old = Normal(old.loc[idx], old.scale.expand_as(old.loc)[idx])
-    sub_obs = obs[idx]
-    return fisher_vector_product(lambda: mean_kl(actor, sub_obs, sub_old),
+    Feed-forward: rows of π_old; recurrent: whole sequences, π_old recomputed on them.
+    """
+    selection = batch.subset(cfg.fvp_fraction, generator)
+    sub_inputs, _ = batch.policy_inputs(selection)
+    if batch.sequences is None:
+        sub_old = rows_of(old, selection)
+    else:
+        sub_old = old_distribution(actor, sub_inputs)
+    return fisher_vector_product(lambda: mean_kl(actor, sub_inputs, sub_old),
                                  list(actor.parameters()), cfg.cg_damping)
 
 
@@ -198,30 +208,29 @@ class TrustRegionPolicyStep:
     ≤ max_kl and the surrogate did not decrease; if none is, θ_old is kept.
     """
 
-    def __init__(self, actor: GaussianActor, config: Any) -> None:
+    def __init__(self, actor: Policy, config: Any) -> None:
         self.actor = actor
         self.cfg = config
 
-    def step(
-        self, obs: Tensor, actions: Tensor, logp_old: Tensor, adv: Tensor,
-        generator: torch.Generator,
-    ) -> dict[str, float]:
+    def step(self, batch: Batch, adv: Tensor, generator: torch.Generator) -> dict[str, float]:
         cfg, actor = self.cfg, self.actor
         params = list(actor.parameters())
-        old = old_distribution(actor, obs)
+        view, rows = FullBatch.of(batch)
+        adv_view = batch.take(adv, rows)
+        old = old_distribution(actor, view.inputs)
         theta_old = flat_params(actor)
-        surr = surrogate(actor, obs, actions, logp_old, adv)
+        surr = surrogate(actor, view.inputs, view.actions, view.logp_old, adv_view)
         g = flat_grad(surr, params)
         surr_old = float(surr.detach())
         check_finite("TRPO gradient", {"loss_pi": -surr_old, "grad_norm": float(g.norm())})
-        fvp = subset_fvp(actor, obs, old, cfg, generator)
+        fvp = subset_fvp(actor, batch, old, cfg, generator)
         x = conjugate_gradient(fvp, g, cfg.cg_iters)
         q = float(torch.dot(g, x))
         full = x * math.sqrt(2.0 * cfg.max_kl / q) if q > 1e-12 else torch.zeros_like(x)
 
         def evaluate(frac: float) -> tuple[bool, dict[str, Any]]:
-            m = apply_and_measure(actor, theta_old + frac * full, obs, actions, logp_old,
-                                  old, {"surr": adv})
+            m = apply_and_measure(actor, theta_old + frac * full, view, old,
+                                  {"surr": adv_view})
             improve = m["surr"] - surr_old
             if not (math.isfinite(m["kl"]) and math.isfinite(improve)):
                 set_flat_params(actor, theta_old)
@@ -229,10 +238,11 @@ class TrustRegionPolicyStep:
             return m["kl"] <= cfg.max_kl and improve >= 0.0, {**m, "improve": improve}
 
         frac, info = run_line_search(evaluate, cfg, actor, theta_old)
-        stats = _policy_diagnostics(actor, obs, actions, logp_old, adv, 0.0)
+        stats = _policy_diagnostics(actor, batch, adv, 0.0)
         with torch.no_grad():
-            loss_pi = -float(surrogate(actor, obs, actions, logp_old, adv))
-            kl = float(mean_kl(actor, obs, old))
+            loss_pi = -float(surrogate(actor, view.inputs, view.actions, view.logp_old,
+                                       adv_view))
+            kl = float(mean_kl(actor, view.inputs, old))
         stats.update(
             loss_pi=loss_pi,  # −surrogate (TRPO's objective), not the clipped PPO loss
             kl=kl,
@@ -260,7 +270,7 @@ class NonFiniteInLineSearch(Exception):
 
 
 def run_line_search(
-    evaluate: Any, cfg: Any, actor: GaussianActor, theta_old: Tensor
+    evaluate: Any, cfg: Any, actor: Policy, theta_old: Tensor
 ) -> tuple[float | None, dict[str, Any]]:
     """backtracking_line_search, restoring θ_old on failure and turning NaN/inf into
     NonFiniteLossError (raised with θ_old restored)."""

@@ -11,20 +11,38 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from safex.envs.engine import SafexEnv
-from safex.envs.suite import resolve_env_name
+from safex.core.types import EnvShape
+from safex.envs.factory import env_family, make_env, resolve_env_id
+
+
+def env_shape(observation_space: gym.Space, action_space: gym.Space, env_id: str) -> EnvShape:
+    """The EnvShape of an env's spaces; other space types are a clear error."""
+    if not isinstance(observation_space, spaces.Box):
+        raise TypeError(f"{env_id}: observation space {observation_space} is not a Box; safex "
+                        "trains on flat real-valued observations (wrap the env to flatten it)")
+    obs_dim = int(np.prod(observation_space.shape))
+    if isinstance(action_space, spaces.Discrete):
+        return EnvShape(obs_dim, "discrete", int(action_space.n))
+    if isinstance(action_space, spaces.Box) and len(action_space.shape) == 1:
+        return EnvShape(obs_dim, "box", int(action_space.shape[0]))
+    raise TypeError(f"{env_id}: action space {action_space} is neither Discrete nor a 1-D Box")
 
 
 class SafexVectorEnv(VectorEnv):
-    """`num_envs` SafexEnv instances of one id, stepped sequentially.
+    """`num_envs` copies of one env (any family, see `safex.envs.factory`), stepped in turn.
 
     `step` returns batched `(obs, reward, terminated, truncated, info)`; `info` holds
-    `cost`, `goal_met`, one array per `cost_<kind>`, `final_obs` (valid where `_final_obs`),
-    and `episode` = {"r", "c", "l"} for the episodes that just ended (mask `_episode`).
+    `cost` (0 for envs without a constraint), `goal_met`, one array per `cost_<kind>` of a
+    Safety Gym env, `final_obs` (valid where `_final_obs`), and `episode` = {"r", "c", "l"}
+    for the episodes that just ended (mask `_episode`). Observations are flattened to
+    (N, D) float64. Box actions outside the bounds are clipped for envs that do not clip
+    themselves (our Safety Gym envs do).
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
@@ -32,11 +50,19 @@ class SafexVectorEnv(VectorEnv):
     def __init__(self, env_id: str, num_envs: int, seed: int | None = None) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        name = resolve_env_name(env_id)
-        self.envs = [SafexEnv(name) for _ in range(num_envs)]
+        self.env_id = resolve_env_id(env_id)
+        self.envs = [make_env(self.env_id) for _ in range(num_envs)]
         self.num_envs = num_envs
-        self.single_observation_space = self.envs[0].observation_space
-        self.single_action_space = self.envs[0].action_space
+        first = self.envs[0]
+        self.shape = env_shape(first.observation_space, first.action_space, self.env_id)
+        self._flatten = len(first.observation_space.shape) != 1
+        self.single_observation_space = (
+            spaces.Box(-np.inf, np.inf, (self.shape.obs_dim,), np.float64) if self._flatten
+            else first.observation_space)
+        self.single_action_space = first.action_space
+        self._discrete = self.shape.discrete
+        self._clip = (None if self._discrete or env_family(self.env_id) == "safety-gym" else
+                      (first.action_space.low, first.action_space.high))
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._cost_keys = ["cost", *(f"cost_{k}" for k in self._info_kinds())]
@@ -46,8 +72,11 @@ class SafexVectorEnv(VectorEnv):
         self._ep_len = np.zeros(num_envs, dtype=np.int64)
 
     def _info_kinds(self) -> list[str]:
+        spec = getattr(self.envs[0].unwrapped, "env_spec", None)
+        if spec is None or not hasattr(spec, "constrained_kinds"):
+            return []
         kinds = []
-        for kind in self.envs[0].env_spec.constrained_kinds:
+        for kind in spec.constrained_kinds:
             kinds += ["vases_contact", "vases_velocity"] if kind == "vases" else [kind]
         return kinds
 
@@ -65,7 +94,8 @@ class SafexVectorEnv(VectorEnv):
                 raise ValueError(f"need {self.num_envs} seeds, got {len(seed)}")
             seeds = list(seed)
         self._seed = None  # later resets continue each env's own stream
-        obs = np.stack([env.reset(seed=s)[0] for env, s in zip(self.envs, seeds, strict=True)])
+        obs = np.stack([self._flat(env.reset(seed=s)[0])
+                        for env, s in zip(self.envs, seeds, strict=True)])
         self._ep_ret[:] = 0.0
         self._ep_cost[:] = 0.0
         self._ep_len[:] = 0
@@ -81,6 +111,8 @@ class SafexVectorEnv(VectorEnv):
                 f"actions must have shape {(n, *self.single_action_space.shape)}, "
                 f"got {actions.shape}"
             )
+        if self._clip is not None:
+            actions = np.minimum(np.maximum(actions, self._clip[0]), self._clip[1])
         obs = np.empty((n, *self.single_observation_space.shape))
         final_obs = np.zeros_like(obs)
         rewards = np.empty(n)
@@ -89,8 +121,11 @@ class SafexVectorEnv(VectorEnv):
         costs = {k: np.zeros(n) for k in self._cost_keys}
         goal_met = np.zeros(n, dtype=bool)
         unstable = np.zeros(n, dtype=bool)
+        discrete, flat = self._discrete, self._flatten
         for i, env in enumerate(self.envs):
-            o, r, term, trunc, info = env.step(actions[i])
+            o, r, term, trunc, info = env.step(int(actions[i]) if discrete else actions[i])
+            if flat:
+                o = self._flat(o)
             rewards[i], terminated[i], truncated[i] = r, term, trunc
             for k in self._cost_keys:
                 costs[k][i] = info.get(k, 0.0)
@@ -99,6 +134,8 @@ class SafexVectorEnv(VectorEnv):
             if term or trunc:
                 final_obs[i] = o
                 o, _ = env.reset()
+                if flat:
+                    o = self._flat(o)
             obs[i] = o
         self._ep_ret += rewards
         self._ep_cost += costs["cost"]
@@ -116,22 +153,49 @@ class SafexVectorEnv(VectorEnv):
             self._ep_len[done] = 0
         return obs, rewards, terminated, truncated, info_out
 
+    @staticmethod
+    def _flat(obs: Any) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float64).reshape(-1)
+
+    @property
+    def restorable(self) -> bool:
+        """Whether `get_state`/`set_state` restore the exact env state (our envs do; a
+        gymnasium env only if it implements `get_state`/`set_state` itself)."""
+        return all(hasattr(env.unwrapped, "get_state") for env in self.envs)
+
     def get_state(self) -> dict[str, Any]:
-        """State of every copy plus the running episode totals."""
-        return {"envs": [env.get_state() for env in self.envs], "seed": self._seed,
+        """State of every copy plus the running episode totals.
+
+        Envs that cannot export their state are recorded as None; `set_state` then starts
+        a fresh episode in them (seeded from `reseed`), so a resume is exact only for
+        restorable envs.
+        """
+        states = [env.unwrapped.get_state() if hasattr(env.unwrapped, "get_state") else None
+                  for env in self.envs]
+        return {"envs": states, "seed": self._seed,
                 "ep_ret": self._ep_ret.copy(), "ep_cost": self._ep_cost.copy(),
                 "ep_len": self._ep_len.copy()}
 
-    def set_state(self, state: dict[str, Any]) -> None:
+    def set_state(self, state: dict[str, Any], reseed: int = 0
+                  ) -> dict[int, np.ndarray]:
+        """Restore `get_state`. Envs recorded as None (not restorable) restart from
+        `reset(seed=reseed + i)`; their fresh observations are returned by index."""
         if len(state["envs"]) != self.num_envs:
             raise ValueError(f"state holds {len(state['envs'])} envs, this vector env "
                              f"has {self.num_envs}")
-        for env, env_state in zip(self.envs, state["envs"], strict=True):
-            env.set_state(env_state)
         self._seed = state["seed"]
         self._ep_ret[:] = state["ep_ret"]
         self._ep_cost[:] = state["ep_cost"]
         self._ep_len[:] = state["ep_len"]
+        fresh: dict[int, np.ndarray] = {}
+        for i, (env, env_state) in enumerate(zip(self.envs, state["envs"], strict=True)):
+            if env_state is None:
+                fresh[i] = self._flat(env.reset(seed=int(reseed) + i)[0])
+                self._ep_ret[i] = self._ep_cost[i] = 0.0
+                self._ep_len[i] = 0
+            else:
+                env.unwrapped.set_state(env_state)
+        return fresh
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

@@ -38,12 +38,15 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
     (out_dir / "spec.json").write_text(json.dumps(spec.as_dict(), indent=2) + "\n")
     log(f"training {spec.algo} on {spec.env} (seed {spec.seed}): {spec.epochs} epochs of "
         f"{spec.steps_per_epoch} steps, {spec.envs_per_worker} envs")
-    while not runner.done:
-        metrics = runner.run_epoch()
-        log(format_epoch(metrics, spec.epochs))
-        if runner.done or runner.epoch % checkpoint_every == 0:
-            save_checkpoint(ckpt, runner.state_dict())
-            _write_progress(out_dir, runner)
+    try:
+        while not runner.done:
+            metrics = runner.run_epoch()
+            log(format_epoch(metrics, spec.epochs))
+            if runner.done or runner.epoch % checkpoint_every == 0:
+                save_checkpoint(ckpt, runner.state_dict())
+                _write_progress(out_dir, runner)
+    finally:
+        runner.shutdown()
     log(f"done: checkpoint {ckpt}")
     return runner
 

@@ -1,11 +1,9 @@
-"""One trial on Ray: a learner actor and rollout-worker actors, driven epoch by epoch.
+"""One trial on Ray: the trial loop of `safex.orchestration.trial` over actors.
 
-`RayTrialRunner` has the interface of the in-process `TrialRunner` (same epochs, same
-metrics, same checkpoints) with the work done by actors: weights go out once per epoch as
-one object-store reference, trajectories come back as numpy arrays and are handed to the
-learner by reference. A worker that dies mid-epoch is restarted by Ray and restored to its
-state at the start of the epoch, then asked again: the epoch is neither lost nor counted
-twice, and its data are the same as without the crash.
+`RayExecutor` runs a learner actor and rollout-worker actors: weights go out once per epoch
+as one object-store reference, trajectories come back as numpy arrays. A worker that dies
+mid-epoch is restarted by Ray and restored to its state at the start of that sampling,
+then asked again: the epoch is neither lost nor counted twice.
 
 `trial_trainable` is the Ray Tune function trainable that runs one such trial inside the
 placement group Tune reserved for it.
@@ -16,7 +14,7 @@ from __future__ import annotations
 import pathlib
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import ray
@@ -25,11 +23,11 @@ from ray.exceptions import ActorDiedError, ActorUnavailableError, RayActorError
 from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
 
 from safex.algorithms import registry
-from safex.config.trial import TrialSpec, check_resumable
+from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
-from safex.envs.suite import act_dim, get_spec, obs_dim
+from safex.core.types import Trajectory, UpdateStats
 from safex.learners.actor import LearnerActor
-from safex.orchestration.trial import epoch_metrics
+from safex.orchestration.trial import TrialLoop
 from safex.workers.actor import RolloutWorkerActor
 
 WORKER_RETRIES = 3
@@ -38,15 +36,20 @@ CHECKPOINT_FILE = "trial.pt"
 _ACTOR_ERRORS = (RayActorError, ActorDiedError, ActorUnavailableError)
 
 
-class RayTrialRunner:
-    """Actors for one TrialSpec; `run_epoch` samples, updates and broadcasts."""
+class RayExecutor:
+    """Actors for one TrialSpec: a learner and `num_workers` rollout workers.
+
+    Weights go out as one object-store reference per epoch; calls to one actor run in the
+    order they were submitted, so a worker's snapshot (`get_state`) taken right before
+    `sample` is exactly where that sampling started. A worker that died is restored from
+    that snapshot with the same weights and asked again: the epoch is neither lost nor
+    counted twice, and its data are the same as without the crash.
+    """
 
     def __init__(self, spec: TrialSpec, learner_cpus: float = 1.0, worker_cpus: float = 1.0,
-                 placement_group: Any = None) -> None:
-        self.spec = spec
+                 placement_group: Any = None, device: str = "cpu") -> None:
         config = registry.make_config(spec.algo, spec.config)
         config.check_batch(spec.steps_per_epoch)
-        env = get_spec(spec.env)
 
         def placed(bundle: int) -> dict[str, Any]:
             if placement_group is None:
@@ -54,66 +57,77 @@ class RayTrialRunner:
             return {"scheduling_strategy": PlacementGroupSchedulingStrategy(
                 placement_group, placement_group_bundle_index=bundle)}
 
-        # The learner shares bundle 0 with the Tune function that drives this trial: that
-        # function only waits on actors, so the reservation is the learner's.
-        learner_options = ({"num_cpus": 0, **placed(0)} if placement_group is not None
-                           else {"num_cpus": learner_cpus})
-        self.learner = LearnerActor.options(**learner_options).remote(
-            spec.algo, obs_dim(env), act_dim(env), spec.seed, config=spec.config,
-            batch_size=spec.steps_per_epoch)
         self.workers = [
             RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(1 + i)).remote(
-                spec.env, spec.envs_per_worker, spec.seed, worker_id=i,
-                hidden_sizes=tuple(config.hidden_sizes), activation=config.activation)
+                spec.env, spec.envs_per_worker, spec.seed, worker_id=i)
             for i in range(spec.num_workers)
         ]
-        self.epoch = 0
-        self.totals = {"steps": 0.0, "cost": 0.0}
-        self.history: list[dict[str, float]] = []
+        self.shape = ray.get(self.workers[0].env_shape.remote())
+        # The learner shares bundle 0 with the Tune function that drives this trial: that
+        # function only waits on actors, so the reservation is the learner's.
+        learner_options: dict[str, Any] = (
+            {"num_cpus": 0, **placed(0)} if placement_group is not None
+            else {"num_cpus": learner_cpus})
+        if device != "cpu":
+            learner_options["num_gpus"] = 1 if placement_group is None else 0
+        self.learner = LearnerActor.options(**learner_options).remote(
+            spec.algo, self.shape, spec.seed, config=spec.config,
+            batch_size=spec.steps_per_epoch, device=device)
         self.worker_restarts = 0
+        self._steps = spec.steps_per_worker
+        self._weights: Any = None
+        self._snapshots: list[dict[str, Any]] | None = None
+        self._samples: list[Any] | None = None
+
+    def broadcast(self) -> None:
         self._weights = self.learner.get_weights.remote()
-        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
-        self._snapshot()
+        for worker in self.workers:
+            worker.set_weights.remote(self._weights)
 
-    @property
-    def done(self) -> bool:
-        return self.epoch >= self.spec.epochs
+    def start_sampling(self, steps_per_worker: int) -> None:
+        self._steps = steps_per_worker
+        # Synchronous, so the state is safe here before a worker can die while sampling.
+        self._snapshots = ray.get([w.get_state.remote() for w in self.workers])
+        self._samples = [w.sample.remote(steps_per_worker) for w in self.workers]
 
-    def _sample(self) -> list[Any]:
-        """Trajectories of all workers; a dead worker is restored and asked again.
+    def collect(self, policy_version: int) -> list[Trajectory]:
+        """Every worker's chunk; a dead worker is restored and asked again.
 
-        A worker that died during the epoch raises an actor error; one that died between
-        epochs comes back from Ray's restart with fresh state, which shows as a chunk with
-        the wrong index or policy version. Both are restored to the snapshot taken at the
-        end of the previous epoch and re-sampled.
+        A worker that died during sampling raises an actor error; one that died before it
+        comes back from Ray's restart with fresh state, which shows as a chunk with the
+        wrong index or policy version. Both are restored to the snapshot and re-sampled.
         """
-        refs = [w.sample.remote(self.spec.steps_per_worker) for w in self.workers]
+        if self._samples is None or self._snapshots is None:
+            raise RuntimeError("collect() without start_sampling()")
+        refs, snapshots = self._samples, self._snapshots
+        self._samples = None
         trajectories = []
         for i, ref in enumerate(refs):
+            expected = (int(snapshots[i]["chunk_index"]), policy_version)
             for attempt in range(WORKER_RETRIES + 1):
                 try:
                     traj = ray.get(ref)
-                    if (traj.chunk_index, traj.policy_version) == (self._chunks[i], self.epoch):
+                    if (traj.chunk_index, traj.policy_version) == expected:
                         trajectories.append(traj)
                         break
                 except _ACTOR_ERRORS:
                     pass
                 if attempt == WORKER_RETRIES:
                     raise RuntimeError(f"rollout worker {i} failed {WORKER_RETRIES + 1} times "
-                                       f"in epoch {self.epoch}")
+                                       f"in epoch {policy_version}")
                 self.worker_restarts += 1
-                self._restore_worker(i)
-                ref = self.workers[i].sample.remote(self.spec.steps_per_worker)
-        self._chunks = [c + 1 for c in self._chunks]
+                self._restore_worker(i, snapshots[i])
+                ref = self.workers[i].sample.remote(self._steps)
+        self._snapshots = None
         return trajectories
 
-    def _restore_worker(self, i: int) -> None:
-        """Put worker i back to the last snapshot, waiting (bounded) for Ray's restart."""
+    def _restore_worker(self, i: int, state: Mapping[str, Any]) -> None:
+        """Put worker i back to `state`, waiting (bounded) for Ray's restart."""
         worker = self.workers[i]
         deadline = time.monotonic() + RESTART_TIMEOUT_S
         while True:
             try:
-                ray.get([worker.set_state.remote(self._snapshots[i]),
+                ray.get([worker.set_state.remote(state),
                          worker.set_weights.remote(self._weights)])
                 return
             except _ACTOR_ERRORS:
@@ -121,52 +135,52 @@ class RayTrialRunner:
                     raise
                 time.sleep(0.2)
 
-    def _snapshot(self) -> None:
-        """Every worker's state now: where a restarted worker resumes next epoch."""
-        self._snapshots = ray.get([w.get_state.remote() for w in self.workers])
-        self._chunks = [int(s["chunk_index"]) for s in self._snapshots]
+    def update_policy(self, trajectories: list[Trajectory]) -> None:
+        ray.get(self.learner.update_policy.remote(trajectories))
 
-    def run_epoch(self) -> dict[str, float]:
-        start = time.perf_counter()
-        trajectories = self._sample()
-        sampled = time.perf_counter()
-        stats = ray.get(self.learner.update.remote(trajectories))
-        self._weights = self.learner.get_weights.remote()
-        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
-        self._snapshot()
-        updated = time.perf_counter()
-        metrics = epoch_metrics(trajectories, stats, self.totals, sampled - start,
-                                updated - sampled)
-        metrics["epoch"] = float(stats.epoch)
-        metrics["perf/worker_restarts"] = float(self.worker_restarts)
-        self.history.append(metrics)
-        self.epoch += 1
-        return metrics
+    def fit(self) -> UpdateStats:
+        return ray.get(self.learner.fit.remote())
 
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            "spec": self.spec.as_dict(),
-            "learner": ray.get(self.learner.state_dict.remote()),
-            "workers": ray.get([w.get_state.remote() for w in self.workers]),
-            "totals": dict(self.totals),
-            "history": list(self.history),
-        }
+    def learner_state(self) -> dict[str, Any]:
+        return ray.get(self.learner.state_dict.remote())
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        check_resumable(state["spec"], self.spec)
-        ray.get(self.learner.load_state_dict.remote(state["learner"]))
-        ray.get([w.set_state.remote(s)
-                 for w, s in zip(self.workers, state["workers"], strict=True)])
-        self.totals = {k: float(v) for k, v in state["totals"].items()}
-        self.history = [dict(h) for h in state["history"]]
-        self.epoch = len(self.history)
-        self._weights = self.learner.get_weights.remote()
-        ray.get([w.set_weights.remote(self._weights) for w in self.workers])
-        self._snapshot()
+    def load_learner_state(self, state: Mapping[str, Any]) -> None:
+        ray.get(self.learner.load_state_dict.remote(state))
+
+    def worker_states(self) -> list[dict[str, Any]]:
+        if self._snapshots is not None:
+            return list(self._snapshots)
+        return ray.get([w.get_state.remote() for w in self.workers])
+
+    def set_worker_states(self, states: Sequence[Mapping[str, Any]]) -> None:
+        ray.get([w.set_state.remote(s) for w, s in zip(self.workers, states, strict=True)])
 
     def shutdown(self) -> None:
         for actor in (*self.workers, self.learner):
             ray.kill(actor)
+
+
+class RayTrialRunner(TrialLoop):
+    """The trial loop over a `RayExecutor` (same epochs, metrics and checkpoints as
+    `safex train`)."""
+
+    def __init__(self, spec: TrialSpec, learner_cpus: float = 1.0, worker_cpus: float = 1.0,
+                 placement_group: Any = None, overlap: bool = True,
+                 device: str = "cpu") -> None:
+        super().__init__(spec, RayExecutor(spec, learner_cpus, worker_cpus, placement_group,
+                                           device), overlap=overlap)
+
+    @property
+    def learner(self) -> Any:
+        return self.executor.learner  # type: ignore[attr-defined]
+
+    @property
+    def workers(self) -> list[Any]:
+        return self.executor.workers  # type: ignore[attr-defined]
+
+    @property
+    def worker_restarts(self) -> int:
+        return self.executor.worker_restarts
 
 
 def trial_trainable(config: dict[str, Any]) -> None:
@@ -179,7 +193,8 @@ def trial_trainable(config: dict[str, Any]) -> None:
     spec = TrialSpec(**config["plan"]["trial"])
     runner = RayTrialRunner(spec, learner_cpus=config["learner_cpus"],
                             worker_cpus=config["worker_cpus"],
-                            placement_group=ray.util.get_current_placement_group())
+                            placement_group=ray.util.get_current_placement_group(),
+                            device=str(config.get("learner_device", "cpu")))
     checkpoint = tune.get_checkpoint()
     if checkpoint is not None:
         with checkpoint.as_directory() as directory:

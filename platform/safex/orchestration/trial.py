@@ -1,33 +1,58 @@
-"""One training trial: rollout workers feed a learner, epoch after epoch.
+"""One training trial: one epoch loop for every executor.
 
-`TrialRunner` is the in-process loop (used by `safex train` and by tests). It is written
-against the same worker and learner classes that the Ray actors wrap, so the numerics of a
-local run and a distributed one are the same code.
+`TrialLoop` is the loop; an executor runs its steps, either in this process
+(`LocalExecutor`: plain objects, sampling in a background thread) or on Ray actors
+(`safex.orchestration.ray_trial.RayExecutor`). Both run the same worker and learner classes,
+so a local run and a distributed one have the same numerics.
+
+Per epoch k (overlapped, the default):
+
+    trajectories_k = collect(sampling of epoch k)        # policy k
+    learner.update_policy(trajectories_k)                # policy k+1
+    broadcast policy k+1; start sampling epoch k+1       # workers busy from here ...
+    stats_k = learner.fit()                              # ... while critics/aux models fit
+    metrics_k
+
+Sampling needs only the policy and the observation statistics, which `update_policy` has
+already produced, and batch k+1's values come from the critics `fit` left, exactly as in
+the sequential order (`overlap=False`: sample, update_policy, fit, broadcast), so both
+orders give bit-identical trajectories, parameters and metrics
+(tests/integration/test_trial_loop.py). The workers' state is snapshotted right before
+each sampling starts: that is what checkpoints hold and where a restarted Ray worker
+resumes, so neither an interruption nor a crash loses or repeats an epoch.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, Protocol
 
 import numpy as np
 
 from safex.config.trial import TrialSpec, check_resumable
-from safex.core.types import Trajectory, UpdateStats
+from safex.core.types import EnvShape, Trajectory, UpdateStats
 
 METRIC_NAMES = (
     "train/ep_ret", "train/ep_cost", "train/ep_len", "train/episodes", "train/cost_rate",
     "train/epoch_cost_rate", "lagrange/lambda", "lagrange/mean_ep_cost", "loss/pi",
     "loss/v_r", "loss/v_c", "policy/kl", "policy/entropy", "policy/clip_frac", "value/ev_r",
-    "value/ev_c", "perf/sps", "perf/sample_s", "perf/update_s", "time/env_steps",
+    "value/ev_c", "perf/sps", "perf/sample_s", "perf/update_s", "perf/fit_s", "perf/epoch_s",
+    "perf/worker_restarts", "time/env_steps",
 )
 
 
-def epoch_metrics(trajectories: list[Trajectory], stats: UpdateStats, totals: dict[str, float],
-                  sample_s: float, update_s: float) -> dict[str, float]:
-    """The documented per-epoch metric catalogue (METRIC_NAMES) from raw results."""
+def epoch_metrics(trajectories: Sequence[Trajectory], stats: UpdateStats,
+                  totals: dict[str, float], timing: Mapping[str, float]) -> dict[str, float]:
+    """The documented per-epoch metric catalogue (METRIC_NAMES) from raw results, plus the
+    algorithm's namespaced extras (keys with a '/', e.g. ``explore/bonus``).
+
+    ``timing``: ``sample_s`` (the slowest worker's own sampling time), ``update_s`` (policy
+    step and broadcast: the part sampling waits for), ``fit_s`` (critics and auxiliary
+    models, overlapped with the next sampling), ``epoch_s`` (wall time of the epoch).
+    """
     episodes = [ep for t in trajectories for ep in t.episodes]
     steps = sum(t.num_steps for t in trajectories)
     epoch_cost = float(sum(float(t.costs.sum()) for t in trajectories))
@@ -54,81 +79,206 @@ def epoch_metrics(trajectories: list[Trajectory], stats: UpdateStats, totals: di
         "policy/clip_frac": stats.clip_frac,
         "value/ev_r": stats.explained_var_r,
         "value/ev_c": stats.explained_var_c,
-        "perf/sps": steps / (sample_s + update_s),
-        "perf/sample_s": sample_s,
-        "perf/update_s": update_s,
+        "perf/sps": steps / timing["epoch_s"],
+        "perf/sample_s": timing["sample_s"],
+        "perf/update_s": timing["update_s"],
+        "perf/fit_s": timing["fit_s"],
+        "perf/epoch_s": timing["epoch_s"],
+        "perf/worker_restarts": timing.get("worker_restarts", 0.0),
         "time/env_steps": totals["steps"],
+        **{k: v for k, v in stats.extras.items() if "/" in k},
     }
 
 
-class TrialRunner:
-    """In-process workers and learner for one TrialSpec."""
+class Executor(Protocol):
+    """Where a trial's learner and workers run. Sampling is asynchronous: `start_sampling`
+    snapshots every worker and starts it; `collect` waits for the chunks."""
 
-    def __init__(self, spec: TrialSpec) -> None:
-        from safex.algorithms import registry
-        from safex.learners.learner import Learner
-        from safex.workers.rollout import RolloutWorker
+    shape: EnvShape
+    worker_restarts: int
 
+    def broadcast(self) -> None: ...
+
+    def start_sampling(self, steps_per_worker: int) -> None: ...
+
+    def collect(self, policy_version: int) -> list[Trajectory]: ...
+
+    def update_policy(self, trajectories: list[Trajectory]) -> None: ...
+
+    def fit(self) -> UpdateStats: ...
+
+    def learner_state(self) -> dict[str, Any]: ...
+
+    def load_learner_state(self, state: Mapping[str, Any]) -> None: ...
+
+    def worker_states(self) -> list[dict[str, Any]]: ...
+
+    def set_worker_states(self, states: Sequence[Mapping[str, Any]]) -> None: ...
+
+    def shutdown(self) -> None: ...
+
+
+class TrialLoop:
+    """The epoch loop of one TrialSpec over any executor."""
+
+    def __init__(self, spec: TrialSpec, executor: Executor, overlap: bool = True) -> None:
         self.spec = spec
-        config = registry.make_config(spec.algo, spec.config)
-        config.check_batch(spec.steps_per_epoch)  # fail before any env is built
-        hidden, activation = config.hidden_sizes, config.activation
-        self.workers = [
-            RolloutWorker(spec.env, spec.envs_per_worker, spec.seed, worker_id=i,
-                          hidden_sizes=hidden, activation=activation)
-            for i in range(spec.num_workers)
-        ]
-        w0 = self.workers[0]
-        self.learner = Learner(spec.algo, w0.obs_dim, w0.act_dim, spec.seed, config=spec.config,
-                               batch_size=spec.steps_per_epoch)
+        self.executor = executor
+        self.overlap = overlap
+        self.epoch = 0
         self.totals = {"steps": 0.0, "cost": 0.0}
         self.history: list[dict[str, float]] = []
-        self._broadcast()
-
-    @property
-    def epoch(self) -> int:
-        return self.learner.epoch
+        self._sampling = False
+        self._last_end = 0.0
+        executor.broadcast()
 
     @property
     def done(self) -> bool:
         return self.epoch >= self.spec.epochs
 
-    def _broadcast(self) -> None:
-        weights = self.learner.get_weights()
-        for worker in self.workers:
-            worker.set_weights(weights)
-
     def run_epoch(self) -> dict[str, float]:
-        """Sample one epoch, update, broadcast; returns the epoch's metrics."""
+        """Sample (or finish sampling) one epoch, update, broadcast; the epoch's metrics."""
+        ex, steps = self.executor, self.spec.steps_per_worker
         start = time.perf_counter()
-        trajectories = [w.sample(self.spec.steps_per_worker) for w in self.workers]
-        sampled = time.perf_counter()
-        stats = self.learner.update(trajectories)
-        updated = time.perf_counter()
-        self._broadcast()
-        metrics = epoch_metrics(trajectories, stats, self.totals, sampled - start,
-                                updated - sampled)
+        epoch_start = self._last_end if self._sampling else start
+        if not self._sampling:
+            ex.start_sampling(steps)
+        trajectories = ex.collect(self.epoch)
+        self._sampling = False
+        collected = time.perf_counter()
+        ex.update_policy(trajectories)
+        if self.overlap:
+            ex.broadcast()
+            if self.epoch + 1 < self.spec.epochs:
+                ex.start_sampling(steps)
+                self._sampling = True
+            updated = time.perf_counter()
+            stats = ex.fit()
+            fitted = time.perf_counter()
+            update_s, fit_s = updated - collected, fitted - updated
+        else:
+            policy_done = time.perf_counter()
+            stats = ex.fit()
+            fitted = time.perf_counter()
+            ex.broadcast()
+            update_s = time.perf_counter() - fitted + policy_done - collected
+            fit_s = fitted - policy_done
+        end = time.perf_counter()
+        self._last_end = end
+        timing = {"sample_s": max(t.sample_s for t in trajectories), "update_s": update_s,
+                  "fit_s": fit_s, "epoch_s": end - epoch_start,
+                  "worker_restarts": float(ex.worker_restarts)}
+        metrics = epoch_metrics(trajectories, stats, self.totals, timing)
         metrics["epoch"] = float(stats.epoch)
         self.history.append(metrics)
+        self.epoch += 1
         return metrics
 
     def state_dict(self) -> dict[str, Any]:
+        """Learner, workers as of the start of the next epoch's sampling, totals, history."""
         return {
             "spec": self.spec.as_dict(),
-            "learner": self.learner.state_dict(),
-            "workers": [w.get_state() for w in self.workers],
+            "learner": self.executor.learner_state(),
+            "workers": self.executor.worker_states(),
             "totals": dict(self.totals),
             "history": list(self.history),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         check_resumable(state["spec"], self.spec)
-        self.learner.load_state_dict(state["learner"])
-        for worker, worker_state in zip(self.workers, state["workers"], strict=True):
-            worker.set_state(worker_state)
+        if self._sampling:  # sampled with the old policy: discard
+            self.executor.collect(self.epoch)
+            self._sampling = False
+        self.executor.load_learner_state(state["learner"])
+        self.executor.set_worker_states(state["workers"])
         self.totals = {k: float(v) for k, v in state["totals"].items()}
         self.history = [dict(h) for h in state["history"]]
-        self._broadcast()
+        self.epoch = len(self.history)
+        self.executor.broadcast()
+
+    def shutdown(self) -> None:
+        if self._sampling:
+            self.executor.collect(self.epoch)
+            self._sampling = False
+        self.executor.shutdown()
+
+
+class LocalExecutor:
+    """Workers and learner as objects in this process; sampling runs in one background
+    thread (MuJoCo and torch release the GIL in their heavy calls, so fitting on the main
+    thread proceeds while the workers step)."""
+
+    def __init__(self, spec: TrialSpec, device: str = "cpu") -> None:
+        from safex.algorithms import registry
+        from safex.learners.learner import Learner
+        from safex.workers.rollout import RolloutWorker
+
+        config = registry.make_config(spec.algo, spec.config)
+        config.check_batch(spec.steps_per_epoch)  # fail before any env is built
+        self.workers = [RolloutWorker(spec.env, spec.envs_per_worker, spec.seed, worker_id=i)
+                        for i in range(spec.num_workers)]
+        self.shape = self.workers[0].shape
+        self.learner = Learner(spec.algo, self.shape, spec.seed, config=spec.config,
+                               batch_size=spec.steps_per_epoch, device=device)
+        self.worker_restarts = 0
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler")
+        self._future: Future[list[Trajectory]] | None = None
+        self._snapshot: list[dict[str, Any]] | None = None
+
+    def broadcast(self) -> None:
+        weights = self.learner.get_weights()
+        for worker in self.workers:
+            worker.set_weights(weights)
+
+    def start_sampling(self, steps_per_worker: int) -> None:
+        self._snapshot = [w.get_state() for w in self.workers]
+        workers = self.workers
+        self._future = self._pool.submit(lambda: [w.sample(steps_per_worker) for w in workers])
+
+    def collect(self, policy_version: int) -> list[Trajectory]:
+        if self._future is None:
+            raise RuntimeError("collect() without start_sampling()")
+        future, self._future, self._snapshot = self._future, None, None
+        return future.result()
+
+    def update_policy(self, trajectories: list[Trajectory]) -> None:
+        self.learner.update_policy(trajectories)
+
+    def fit(self) -> UpdateStats:
+        return self.learner.fit()
+
+    def learner_state(self) -> dict[str, Any]:
+        return self.learner.state_dict()
+
+    def load_learner_state(self, state: Mapping[str, Any]) -> None:
+        self.learner.load_state_dict(state)
+
+    def worker_states(self) -> list[dict[str, Any]]:
+        if self._snapshot is not None:
+            return list(self._snapshot)
+        return [w.get_state() for w in self.workers]
+
+    def set_worker_states(self, states: Sequence[Mapping[str, Any]]) -> None:
+        for worker, state in zip(self.workers, states, strict=True):
+            worker.set_state(state)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=True)
+
+
+class TrialRunner(TrialLoop):
+    """`safex train`'s trial: the loop over a `LocalExecutor`."""
+
+    def __init__(self, spec: TrialSpec, overlap: bool = True, device: str = "cpu") -> None:
+        super().__init__(spec, LocalExecutor(spec, device), overlap=overlap)
+
+    @property
+    def learner(self) -> Any:
+        return self.executor.learner  # type: ignore[attr-defined]
+
+    @property
+    def workers(self) -> list[Any]:
+        return self.executor.workers  # type: ignore[attr-defined]
 
 
 def format_epoch(metrics: Mapping[str, float], epochs: int) -> str:
