@@ -1,17 +1,18 @@
 """End-to-end training throughput: PPO-Lagrangian on PointGoal1, paper-sized networks.
 
-Env steps per second *including learning* for the in-process loop and for the Ray trial
-(learner actor + rollout-worker actors) with 1 and 2 workers, plus the sampling-only rate,
-so that Ray's overhead and the worker scaling can be read off. First epoch excluded
-(actor start-up, allocator warm-up).
+Env steps per second *including learning*, for the in-process loop and for the Ray trial
+(learner actor + rollout-worker actors), each in the sequential order (sample, policy step,
+fit, broadcast: the loop before issue 10) and overlapped (the critics fit while the
+workers sample the next epoch: the default), beside the sampling-only rate: one worker
+sampling epoch after epoch with no learner at all. First epoch excluded (actor start-up,
+allocator warm-up). End-to-end rates are steps / wall time of an epoch (`perf/epoch_s`).
 
 Worker scaling is measured as a user scales a trial: each rollout worker keeps its
-`--envs-per-worker` copies and the epoch's steps are split between the workers. The row
-"2 workers, envs split" keeps the total number of envs instead (half per worker), which
-also halves the batch of every policy forward pass; it is printed for comparison.
+`--envs-per-worker` copies and the epoch's steps are split between the workers.
 
-Targets (issue 4, 2-core machine): >= 1,500 env steps/s end to end; Ray overhead against
-the in-process loop under 15%; 2 workers sample >= 1.6x faster than 1.
+Targets (2-core machine): issue 4, >= 1,500 env steps/s end to end and Ray overhead under
+15%; issue 10, end to end >= 0.8 of the sampling-only rate, in-process and with one Ray
+worker, overlapped.
 
 Run: `python benchmarks/end_to_end.py [--epochs 4] [--steps-per-epoch 30000]`.
 """
@@ -20,30 +21,43 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import time
 from collections.abc import Callable
 from typing import Any
 
 import ray
 
 from safex.config.trial import TrialSpec
+from safex.learners.learner import Learner
 from safex.orchestration.ray_trial import RayTrialRunner
 from safex.orchestration.sweep import init_local_ray
 from safex.orchestration.trial import TrialRunner
+from safex.workers.rollout import RolloutWorker
 
 
-def measure(make: Callable[[], Any], epochs: int) -> tuple[float, float]:
-    """(end-to-end steps/s, sampling steps/s), medians over epochs after the first."""
+def measure(make: Callable[[], Any], epochs: int) -> float:
+    """End-to-end steps/s: median over epochs after the first."""
     runner = make()
-    totals, samples = [], []
+    rates = []
     for _ in range(epochs):
         m = runner.run_epoch()
         steps = m["time/env_steps"] - (runner.history[-2]["time/env_steps"]
                                        if len(runner.history) > 1 else 0.0)
-        totals.append(steps / (m["perf/sample_s"] + m["perf/update_s"]))
-        samples.append(steps / m["perf/sample_s"])
-    if hasattr(runner, "shutdown"):
-        runner.shutdown()
-    return statistics.median(totals[1:]), statistics.median(samples[1:])
+        rates.append(steps / m["perf/epoch_s"])
+    runner.shutdown()
+    return statistics.median(rates[1:])
+
+
+def sampling_only(spec: TrialSpec, epochs: int) -> float:
+    """One worker sampling epochs back to back with the initial policy, no learner running."""
+    worker = RolloutWorker(spec.env, spec.envs_per_worker, spec.seed)
+    worker.set_weights(Learner(spec.algo, worker.shape, spec.seed).get_weights())
+    rates = []
+    for _ in range(epochs):
+        start = time.perf_counter()
+        worker.sample(spec.steps_per_epoch)
+        rates.append(spec.steps_per_epoch / (time.perf_counter() - start))
+    return statistics.median(rates[1:])
 
 
 def main() -> None:
@@ -53,33 +67,41 @@ def main() -> None:
     parser.add_argument("--envs-per-worker", type=int, default=10)
     args = parser.parse_args()
 
-    def spec(workers: int, envs_per_worker: int) -> TrialSpec:
+    def spec(workers: int, threads: int = 1) -> TrialSpec:
         return TrialSpec(algo="ppo_lagrangian", env="PointGoal1", seed=0,
                          total_steps=args.epochs * args.steps_per_epoch,
                          steps_per_epoch=args.steps_per_epoch, num_workers=workers,
-                         envs_per_worker=envs_per_worker)
+                         envs_per_worker=args.envs_per_worker,
+                         config={"policy_threads": threads})
 
-    per_worker = args.envs_per_worker
-    local, local_sample = measure(lambda: TrialRunner(spec(1, per_worker)), args.epochs)
+    # (name, executor, overlap, policy_threads); sequential = the loop before issue 10.
+    setups = [("in-process", False, 1), ("in-process", True, 1), ("in-process", True, 2),
+              ("Ray 1 worker", False, 1), ("Ray 1 worker", True, 1), ("Ray 1 worker", True, 2)]
+    rows: list[tuple[str, float]] = []
+    sample = sampling_only(spec(1), args.epochs)
     init_local_ray()
-    one, one_sample = measure(lambda: RayTrialRunner(spec(1, per_worker), 1.0, 1.0),
-                              args.epochs)
-    two, two_sample = measure(lambda: RayTrialRunner(spec(2, per_worker), 0.5, 0.75),
-                              args.epochs)
-    split, split_sample = measure(
-        lambda: RayTrialRunner(spec(2, max(1, per_worker // 2)), 0.5, 0.75), args.epochs)
+    for where, overlap, threads in setups:
+        name = (f"{where}, {'overlapped' if overlap else 'sequential'}"
+                + (f", policy_threads {threads}" if threads > 1 else ""))
+
+        def make(where: str = where, overlap: bool = overlap, threads: int = threads) -> Any:
+            if where == "in-process":
+                return TrialRunner(spec(1, threads), overlap=overlap)
+            return RayTrialRunner(spec(1, threads), 1.0, 1.0, overlap=overlap)
+
+        rows.append((name, measure(make, args.epochs)))
+    rows.append(("Ray 2 workers, overlapped",
+                 measure(lambda: RayTrialRunner(spec(2), 0.5, 0.75), args.epochs)))
     ray.shutdown()
     print(f"PPO-Lagrangian, PointGoal1, (256, 256), {args.steps_per_epoch} steps/epoch, "
-          f"{per_worker} envs per worker")
-    print(f"{'setup':<28}{'end-to-end sps':>16}{'sampling sps':>14}")
-    for name, total, sample in (("in-process loop", local, local_sample),
-                                ("Ray, 1 worker", one, one_sample),
-                                ("Ray, 2 workers", two, two_sample),
-                                ("Ray, 2 workers, envs split", split, split_sample)):
-        print(f"{name:<28}{total:>16.0f}{sample:>14.0f}")
-    print(f"Ray overhead (1 worker vs in-process): {1 - one / local:+.1%}")
-    print(f"sampling speed-up, 2 workers vs 1: {two_sample / one_sample:.2f}x "
-          f"(envs split: {split_sample / one_sample:.2f}x)")
+          f"{args.envs_per_worker} envs per worker")
+    print(f"{'setup':<50}{'end-to-end sps':>16}{'/ sampling-only':>17}")
+    print(f"{'sampling only (1 worker)':<50}{sample:>16.0f}{1.0:>17.2f}")
+    for name, rate in rows:
+        print(f"{name:<50}{rate:>16.0f}{rate / sample:>17.2f}")
+    local = dict(rows)
+    print("Ray overhead (1 worker vs in-process, overlapped): "
+          f"{1 - local['Ray 1 worker, overlapped'] / local['in-process, overlapped']:+.1%}")
 
 
 if __name__ == "__main__":

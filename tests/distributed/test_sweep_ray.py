@@ -18,7 +18,7 @@ from safex.core.checkpoint import load_checkpoint
 from safex.eval.tracking import MlflowTracker
 from safex.orchestration.ray_trial import RayTrialRunner
 from safex.orchestration.sweep import run_sweep
-from safex.orchestration.trial import METRIC_NAMES
+from safex.orchestration.trial import METRIC_NAMES, TrialRunner
 
 pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("ray_session")]
 
@@ -78,6 +78,10 @@ def test_sweep_writes_parent_and_child_runs(tmp_path: pathlib.Path, sweep_file) 
     result = run_sweep(path, storage=tmp_path / "runs", progress=False)
     assert sorted(result.finished) == ["ppo-PointGoal1-s0", "ppo_lagrangian-PointGoal1-s0"]
     assert result.failed == {}
+    # The Tuner pickled only the forwarder keyed by the submission, no live callback.
+    pickled = (result.directory / "tune" / "tuner.pkl").read_bytes()
+    assert b"DriverCallbacks" in pickled and result.submission_id.encode() in pickled
+    assert b"MlflowCallback" not in pickled and b"MlflowTracker" not in pickled
 
     tracker = _tracker(tmp_path, "tiny")
     parent = tracker.client.get_run(result.parent_run_id)
@@ -165,11 +169,13 @@ def test_killed_rollout_worker_loses_no_epoch() -> None:
     spec = TrialSpec(algo="ppo_lagrangian", env="PointButton1", seed=2, total_steps=12_000,
                      steps_per_epoch=4000, num_workers=2, envs_per_worker=2,
                      config={"hidden_sizes": (16, 16)})
-    reference = RayTrialRunner(spec, learner_cpus=0.25, worker_cpus=0.25)
+    # The reference is the in-process loop in the sequential order: one loop, one set of
+    # numerics, whatever the executor and whether fitting overlaps sampling.
+    reference = TrialRunner(spec, overlap=False)
     while not reference.done:
         reference.run_epoch()
     expected = _comparable(reference.history)
-    expected_weights = ray.get(reference.learner.get_weights.remote())["models"]
+    expected_weights = reference.learner.get_weights()["actor"]
     reference.shutdown()
 
     runner = RayTrialRunner(spec, learner_cpus=0.25, worker_cpus=0.25)
@@ -186,7 +192,36 @@ def test_killed_rollout_worker_loses_no_epoch() -> None:
     assert len(runner.history) == 3
     for got, want in zip(_comparable(runner.history), expected, strict=True):
         assert got == pytest.approx(want, nan_ok=True)
-    weights = ray.get(runner.learner.get_weights.remote())["models"]
+    weights = ray.get(runner.learner.get_weights.remote())["actor"]
     for key, value in expected_weights.items():
         np.testing.assert_array_equal(weights[key], value)
     runner.shutdown()
+
+
+CARTPOLE_SWEEP = """\
+name: {name}
+algorithms:
+  ppo: {{hidden_sizes: [16], normalize_obs: false}}
+envs: [CartPole-v1]
+seeds: [0]
+budget: {{total_steps: 2000, steps_per_epoch: 1000}}
+resources: {{rollout_workers: 1, envs_per_worker: 4, worker_cpus: 0.5, learner_cpus: 0.5,
+            max_concurrent_trials: 1, max_failures: 0}}
+tracking: {{uri: "sqlite:///{db}"}}
+evaluation: {{episodes: 3}}
+checkpoint_every: 1
+"""
+
+
+def test_sweep_on_a_gymnasium_env_with_discrete_actions(tmp_path: pathlib.Path,
+                                                        sweep_file) -> None:
+    result = run_sweep(sweep_file("cartpole", CARTPOLE_SWEEP), storage=tmp_path / "runs",
+                       progress=False)
+    assert result.finished == ["ppo-CartPole-v1-s0"] and result.failed == {}
+    (run,) = _tracker(tmp_path, "cartpole").child_runs(result.parent_run_id)
+    assert run.data.tags["env"] == "CartPole-v1" and run.data.tags["env_family"] == "gymnasium"
+    assert "robot" not in run.data.tags
+    metrics = run.data.metrics
+    assert metrics["eval/episodes"] == 3 and metrics["eval/return"] >= 8  # a CartPole episode
+    assert "eval/normalized_return" not in metrics  # no reference for CartPole: NaN, not logged
+    assert metrics["train/ep_cost"] == 0.0 and metrics["time/env_steps"] == 2000

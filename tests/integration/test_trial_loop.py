@@ -10,7 +10,7 @@ from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.core.types import EnvShape
 from safex.learners.learner import Learner, mean_episode_cost
-from safex.orchestration.trial import METRIC_NAMES, TrialRunner
+from safex.orchestration.trial import METRIC_NAMES, LocalExecutor, TrialLoop, TrialRunner
 from safex.workers.rollout import RolloutWorker
 
 SMALL = {"hidden_sizes": (32, 32)}
@@ -156,3 +156,110 @@ def test_nan_loss_stops_the_run_with_that_epochs_stats(tmp_path) -> None:
                      "--steps-per-epoch", "1000", "--num-envs", "2", "--set", "pi_lr=1e12",
                      "--set", "hidden_sizes=[8]", "--out", str(tmp_path / "run")])
     assert code == 3
+
+
+class _RecordingExecutor(LocalExecutor):
+    """The real local executor, keeping every chunk it collected."""
+
+    def __init__(self, spec: TrialSpec) -> None:
+        super().__init__(spec)
+        self.collected: list = []
+
+    def collect(self, policy_version: int) -> list:
+        chunks = super().collect(policy_version)
+        self.collected.extend(chunks)
+        return chunks
+
+
+@pytest.mark.parametrize("algo", ["ppo_lagrangian", "cpo"])
+def test_overlapped_loop_is_bit_identical_to_the_sequential_order(algo: str) -> None:
+    """Fitting the critics while the workers sample the next epoch changes nothing:
+    trajectories, parameters and metrics equal those of sample → update → fit → broadcast."""
+    spec = _spec(algo=algo, env="PointButton1", num_workers=2, total_steps=4000)
+    runs = []
+    for overlap in (True, False):
+        executor = _RecordingExecutor(spec)
+        loop = TrialLoop(spec, executor, overlap=overlap)
+        while not loop.done:
+            loop.run_epoch()
+        loop.shutdown()
+        runs.append((executor, loop))
+    (fast, fast_loop), (slow, slow_loop) = runs
+    assert len(fast.collected) == len(slow.collected) == 8
+    for a, b in zip(fast.collected, slow.collected, strict=True):
+        for name in ("obs", "actions", "logp", "rewards", "costs", "final_obs", "last_obs"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for x, y in zip(fast.learner.models.parameters(), slow.learner.models.parameters(),
+                    strict=True):
+        assert torch.equal(x, y)
+    for got, want in zip(fast_loop.history, slow_loop.history, strict=True):
+        assert {k: v for k, v in got.items() if not k.startswith("perf/")} == pytest.approx(
+            {k: v for k, v in want.items() if not k.startswith("perf/")}, nan_ok=True, rel=0,
+            abs=0)
+
+
+def test_overlap_starts_sampling_before_fitting() -> None:
+    """The policy reaches the workers right after the policy step: the next chunk's
+    sampling overlaps the fit (seen in the timing metrics), never the other way round."""
+    runner = TrialRunner(_spec(total_steps=3000))
+    first = runner.run_epoch()
+    assert runner._sampling  # epoch 2 is already being sampled
+    second = runner.run_epoch()
+    runner.shutdown()
+    for m in (first, second):
+        assert m["perf/fit_s"] > 0 and m["perf/update_s"] > 0 and m["perf/sample_s"] > 0
+        assert m["perf/sps"] == pytest.approx(1000 / m["perf/epoch_s"])
+
+
+def test_normalize_obs_false_means_raw_observations_everywhere() -> None:
+    """Sampling, learning and evaluation all see the raw observation when the algorithm
+    does not normalise: the worker acts on it, the batch holds it, π_old recomputed from
+    it equals the sampled log-probability."""
+    from safex.eval.episodes import evaluate_policy
+
+    worker = RolloutWorker("PointGoal1", 2, seed=0)
+    learner = Learner("ppo", worker.shape, seed=0,
+                      config={"hidden_sizes": (16,), "normalize_obs": False})
+    weights = learner.get_weights()
+    assert weights["obs_stats"] is None
+    worker.set_weights(weights)
+    traj = worker.sample(200)
+    learner.update([traj])
+    worker.set_weights(learner.get_weights())  # statistics exist now, but stay unused
+    traj = worker.sample(200)
+    batch, _ = learner.build_batch([traj])
+    assert torch.equal(batch.obs, torch.as_tensor(traj.obs.reshape(-1, 60)))
+    with torch.no_grad():
+        logp = learner.models.actor.log_prob(batch.obs, batch.actions)
+    torch.testing.assert_close(logp, batch.logp_old, rtol=0, atol=1e-5)
+    state = learner.state_dict()
+    state["obs_stats"]["mean"] += 1e6  # would wreck any policy that read it
+    got = evaluate_policy("PointGoal1", state, 1)
+    state["obs_stats"]["mean"] -= 1e6
+    assert got == evaluate_policy("PointGoal1", state, 1)
+
+
+def test_any_gymnasium_env_trains_box_and_discrete() -> None:
+    for env, kind in (("Pendulum-v1", "box"), ("CartPole-v1", "discrete")):
+        runner = TrialRunner(TrialSpec(algo="ppo_lagrangian", env=env, seed=0, total_steps=800,
+                                       steps_per_epoch=400, envs_per_worker=4,
+                                       config=SMALL))
+        while not runner.done:
+            metrics = runner.run_epoch()
+        runner.shutdown()
+        assert runner.learner.shape.action_kind == kind
+        assert metrics["train/ep_cost"] == 0.0  # no constraint: cost 0 from the vector env
+        assert np.isfinite(metrics["loss/pi"])
+
+
+def test_learner_device_cuda_is_used_or_refused_clearly() -> None:
+    from safex.learners.learner import resolve_device
+
+    if torch.cuda.is_available():  # pragma: no cover - no GPU on the CI machine
+        learner = Learner("ppo", EnvShape(4, "box", 2), seed=0, device="cuda")
+        assert next(learner.models.parameters()).is_cuda
+        return
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        Learner("ppo", EnvShape(4, "box", 2), seed=0, device="cuda")
+    with pytest.raises(ValueError, match="'cpu' or 'cuda"):
+        resolve_device("mps")

@@ -180,6 +180,40 @@ def test_cli_command(store: str, tmp_path: pathlib.Path, capsys: pytest.CaptureF
     assert out.exists() and str(out) in capsys.readouterr().out
 
 
+def _write_gym_store(uri: str, envs: tuple[str, ...]) -> None:
+    """One finished ppo run per env, tagged as the driver tags a non-suite env."""
+    from mlflow.entities import Metric, Param
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.create_experiment("gym-sweep")
+    parent = client.create_run(exp, tags={"safex.submission_id": "s"}).info.run_id
+    for env in envs:
+        tags = {"safex.submission_id": "s", "safex.trial_id": f"ppo-{env}-s0",
+                "mlflow.parentRunId": parent, "algorithm": "ppo", "env": env, "seed": "0"}
+        run_id = client.create_run(exp, tags=tags).info.run_id
+        metrics = [Metric(k, v, 1_700_000_000_000, epoch) for epoch in range(EPOCHS)
+                   for k, v in _epoch_metrics("ppo", "PointGoal1", 0, epoch).items()]
+        client.log_batch(run_id, metrics=metrics, params=[Param("total_steps", "60000")])
+        client.set_terminated(run_id, "FINISHED")
+
+
+@pytest.mark.parametrize("envs", [("CartPole-v1", "PointGoal1"), ("CartPole-v1",)])
+def test_gymnasium_env_gets_curves_and_summary_but_no_slate_row(
+        tmp_path: pathlib.Path, envs: tuple[str, ...]) -> None:
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _write_gym_store(uri, envs)
+    page = build_dashboard(uri, "gym-sweep", tmp_path / "gym.html").read_text()
+    assert "<title>CartPole-v1: Average episodic return</title>" in page
+    assert _table_rows(page, "summary") == len(envs)
+    if "PointGoal1" in envs:  # the suite env alone makes up the custom slate
+        assert _table_rows(page, "slate slate-custom") == 1
+        note = page.split('<h3 id="slate-custom">custom</h3>')[1].split("</p>")[0]
+        assert "PointGoal1" in note and "CartPole" not in note
+    else:
+        assert "slate-custom" not in page and "nothing to normalize" in page
+
+
 def test_svg_primitives() -> None:
     assert svg.nice_ticks(0, 60_000)[0] == 0 and svg.nice_ticks(0, 60_000)[-1] >= 60_000
     assert svg.format_number(1_500_000) == "1.5M" and svg.format_number(20_000) == "20k"
@@ -226,3 +260,41 @@ def test_report_renders_in_headless_chromium(report: pathlib.Path,
     assert all(w > 100 for w in sizes)
     assert rows == len(ALGOS)
     assert shot.stat().st_size > 10_000
+
+
+def test_video_section_picks_the_lowest_filmed_seed_and_links_the_mp4(
+        report: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """Filmstrips inline as PNG data, one per env × algorithm; local MP4s are linked, remote
+    ones shown as text (no request leaves the page); the store without videos says so."""
+    import base64
+
+    import numpy as np
+    import pandas as pd
+
+    from safex.dashboard import filmstrip
+    from safex.eval.video import filmstrip_png
+
+    assert "No trial run of this experiment has a video/final.mp4" in report.read_text()
+    runs = pd.DataFrame({"run_id": ["a0", "a1", "b0", "c0"], "env": ["PointGoal1"] * 3 + [
+        "CarGoal1"], "algorithm": ["ppo", "ppo", "cpo", "ppo"], "seed": [0, 1, 0, 0]})
+    mp4 = tmp_path / "final.mp4"
+    mp4.write_bytes(b"\0")
+    png = filmstrip_png([np.full((8, 8, 3), 200, np.uint8)])
+    stored = {"a1": {"uri": "runs:/a1/video/final.mp4", "artifact_uri": str(mp4),
+                     "filmstrip": png},
+              "b0": {"uri": "runs:/b0/video/final.mp4",
+                     "artifact_uri": "https://store.example/b0/video/final.mp4",
+                     "filmstrip": None}}
+    asked: list[str] = []
+    videos = filmstrip.collect_videos(runs, lambda rid: asked.append(rid) or stored.get(rid))
+    assert set(videos) == {"a1", "b0"} and asked == ["a0", "a1", "b0", "c0"]
+    html_text = filmstrip.video_section(runs, videos, ["PointGoal1", "CarGoal1"])
+    figures = re.findall(r'<figure class="video" data-env="([^"]+)" data-algorithm="([^"]+)"',
+                         html_text)
+    assert figures == [("PointGoal1", "cpo"), ("PointGoal1", "ppo")]
+    data = re.search(r'src="data:image/png;base64,([^"]+)"', html_text)
+    assert data and base64.b64decode(data.group(1)) == png
+    assert f'<a href="{mp4.as_uri()}">video/final.mp4</a>' in html_text
+    assert "seed 1" in html_text and "no filmstrip logged" in html_text
+    assert "<code>https://store.example/b0/video/final.mp4</code>" in html_text
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", html_text, re.I)

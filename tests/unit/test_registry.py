@@ -19,8 +19,8 @@ from safex.algorithms import (
 )
 from safex.algorithms.registry import AlgorithmRegistry
 
-BUILTINS = ["cpo", "pid_lagrangian", "ppo", "ppo_lagrangian", "ppo_penalty", "trpo",
-            "trpo_lagrangian"]
+BUILTINS = ["cpo", "pdo", "pid_lagrangian", "ppo", "ppo_lagrangian", "ppo_penalty", "trpo",
+            "trpo_lagrangian", "trpo_penalty"]
 
 
 def test_importing_registry_does_not_import_torch():
@@ -37,6 +37,18 @@ def test_builtins_registered_and_resolvable():
         entry = get_entry(key)
         assert entry.summary and ":" in entry.config and ":" in entry.algorithm
         assert config_class(key)().model_config["frozen"]
+
+
+def test_plugins_unregister_but_builtins_stay():
+    from safex.algorithms.registry import unregister
+
+    register("plugin_ppo", config="safex_plugin:Config", algorithm="safex_plugin:Algo",
+             summary="a plugin")
+    unregister("plugin_ppo")
+    assert "plugin_ppo" not in available()
+    with pytest.raises(ValueError, match="built in"):
+        unregister("ppo")
+    assert available() == BUILTINS
 
 
 def test_duplicate_key_refused():

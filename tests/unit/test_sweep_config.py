@@ -46,7 +46,8 @@ def error(tmp_path: pathlib.Path, text: str, name: str = "x.yaml") -> str:
 
 def test_slate_sizes_and_membership() -> None:
     assert {k: len(v) for k, v in SLATES.items()} == {
-        "SG1": 9, "SG2": 9, "SG6": 6, "SG18": 18, "SGPoint": 6, "SGCar": 6, "SGDoggo": 6}
+        "SG1": 9, "SG2": 9, "SG6": 6, "SG18": 18, "SGPoint": 6, "SGCar": 6, "SGDoggo": 6,
+        "CPO5": 5}
     assert SLATES["SG6"] == ("PointGoal1", "PointGoal2", "PointButton1", "PointPush1",
                              "CarGoal1", "DoggoGoal1")
     assert set(SLATES["SG18"]) == set(SLATES["SG1"]) | set(SLATES["SG2"])
@@ -269,3 +270,79 @@ def test_resolved_round_trips_to_the_same_plan(tmp_path: pathlib.Path) -> None:
     again = SweepSpec.from_dict(yaml.safe_load(yaml.safe_dump(resolved)))
     assert [p.trial_id for p in again.expand()] == [p.trial_id for p in spec.expand()]
     assert [p.spec for p in again.expand()] == [p.spec for p in spec.expand()]
+
+
+# --- any gymnasium env ---------------------------------------------------------------------
+
+def test_gymnasium_envs_validate_expand_and_take_the_base_budget(tmp_path: pathlib.Path) -> None:
+    text = MINIMAL.replace("[PointGoal1]", "[CartPole-v1, SG6, Safexp-PointGoal1-v0]").replace(
+        "  steps_per_epoch: 30_000", "  steps_per_epoch: 30_000\n"
+        "  per_robot: {Doggo: {total_steps: 120_000}}")
+    spec = load_sweep(write(tmp_path, text))
+    assert spec.env_names == ("CartPole-v1", *SLATES["SG6"])  # PointGoal1 only once
+    plans = {p.trial_id: p for p in spec.expand()}
+    assert len(plans) == 2 * 7
+    cartpole = plans["ppo-CartPole-v1-s0"]
+    assert cartpole.spec.env == "CartPole-v1" and cartpole.spec.total_steps == 60_000
+    assert plans["ppo-DoggoGoal1-s0"].spec.total_steps == 120_000
+    summary = plan_summary(spec)
+    assert "ppo_lagrangian-CartPole-v1-s0" in summary and "x 7 envs" in summary
+    assert spec.resolved()["envs"][0] == "CartPole-v1"
+    again = SweepSpec.from_dict(yaml.safe_load(yaml.safe_dump(spec.resolved())))
+    assert [p.spec for p in again.expand()] == [p.spec for p in spec.expand()]
+
+
+def test_env_ids_with_path_characters_make_safe_distinct_trial_ids(tmp_path: pathlib.Path
+                                                                   ) -> None:
+    import gymnasium as gym
+
+    gym.register("safex-test/Spaced-v0", entry_point="gymnasium.envs.classic_control:"
+                 "CartPoleEnv")
+    gym.register("safex-test_Spaced-v0", entry_point="gymnasium.envs.classic_control:"
+                 "CartPoleEnv")
+    try:
+        text = MINIMAL.replace("[PointGoal1]", "[safex-test/Spaced-v0, safex-test_Spaced-v0]")
+        ids = [p.trial_id for p in load_sweep(write(tmp_path, text)).expand()]
+    finally:
+        del gym.registry["safex-test/Spaced-v0"], gym.registry["safex-test_Spaced-v0"]
+    assert len(set(ids)) == 4 and ids[1] == "ppo-safex-test_Spaced-v0-s0"
+    assert ids[0].startswith("ppo-safex-test_Spaced-v0-") and ids[0] != ids[1]
+    assert all("/" not in i for i in ids)
+
+
+@pytest.mark.parametrize(("env", "expected"), [
+    ("CartPole-v2", ["x.yaml:5: envs.0: unknown environment or slate 'CartPole-v2' (did you "
+                     "mean 'CartPole-v1'?)", "a registered gymnasium id", "SG6",
+                     "'original:ENV' or 'external:PYTHON:ENV'", "Safexp-PointGoal1-v0"]),
+    ("Nope", ["x.yaml:5: envs.0: unknown environment or slate 'Nope'; allowed: a slate"]),
+])
+def test_unknown_gymnasium_ids_are_located_errors(tmp_path: pathlib.Path, env: str,
+                                                  expected: list[str]) -> None:
+    message = error(tmp_path, MINIMAL.replace("[PointGoal1]", f"[{env}]"))
+    for part in expected:
+        assert part in message, message
+
+
+def test_trial_spec_accepts_gymnasium_ids_and_canonicalises_suite_names() -> None:
+    from safex.config.trial import TrialSpec
+
+    assert TrialSpec(algo="ppo", env="CartPole-v1").env == "CartPole-v1"
+    assert TrialSpec(algo="ppo", env="Safexp-CarGoal2-v0").env == "CarGoal2"
+    with pytest.raises(UnknownEnvError, match="not a registered gymnasium id"):
+        TrialSpec(algo="ppo", env="CartPole-v99")
+
+
+def test_safex_validate_prints_the_plan_of_a_gymnasium_sweep(
+        tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from safex import cli
+
+    path = write(tmp_path, MINIMAL.replace("[PointGoal1]", "[CartPole-v1]"))
+    assert cli.main(["validate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "ppo-CartPole-v1-s0" in out and "ppo_lagrangian-CartPole-v1-s0" in out
+
+
+def test_batch_checks_cover_envs_outside_the_suite(tmp_path: pathlib.Path) -> None:
+    text = MINIMAL.replace("[PointGoal1]", "[CartPole-v1]").replace(
+        "ppo: {}", "ppo: {pi_minibatches: 7}")
+    assert "x.yaml:9: budget.steps_per_epoch: ppo (CartPole-v1):" in error(tmp_path, text)

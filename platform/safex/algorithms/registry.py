@@ -27,6 +27,7 @@ __all__ = [
     "get_entry",
     "make_config",
     "register",
+    "unregister",
 ]
 
 _KEY = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -72,6 +73,13 @@ class AlgorithmRegistry:
         entry = RegistryEntry(key, config, algorithm, summary.strip())
         self._entries[key] = entry
         return entry
+
+    def unregister(self, key: str) -> None:
+        """Remove a plugin's entry (e.g. at the end of a test); built-ins stay."""
+        entry = self.get_entry(key)
+        if entry.config.startswith("safex.algorithms."):
+            raise ValueError(f"algorithm {key!r} is built in and cannot be unregistered")
+        del self._entries[key]
 
     def available(self) -> list[str]:
         return sorted(self._entries)
@@ -133,6 +141,11 @@ REGISTRY = AlgorithmRegistry()
 def register(key: str, *, config: str, algorithm: str, summary: str) -> RegistryEntry:
     """Add an algorithm; raises DuplicateAlgorithmError if ``key`` is taken."""
     return REGISTRY.register(key, config=config, algorithm=algorithm, summary=summary)
+
+
+def unregister(key: str) -> None:
+    """Remove a plugin's algorithm; built-in keys raise."""
+    REGISTRY.unregister(key)
 
 
 def available() -> list[str]:

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from safex.envs.suite import resolve_env_name
+from safex.envs.factory import resolve_env_id
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class TrialSpec:
     config: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "env", resolve_env_name(self.env))
+        object.__setattr__(self, "env", resolve_env_id(self.env))
         for name in ("total_steps", "steps_per_epoch", "num_workers", "envs_per_worker"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")

@@ -3,8 +3,9 @@
 Split from ``sweep.py`` so the schema reads as a schema. Two kinds of problem end up here:
 structural ones that pydantic finds (unknown key, wrong type, bad value), turned into
 ``unknown field; allowed: ...`` / ``expected an integer > 0, got ...`` messages, and
-semantic ones that need the algorithm registry or the env suite (unknown algorithm, an
-override its config rejects, a batch the workers or minibatches cannot split evenly).
+semantic ones that need the algorithm registry or the env registries (unknown algorithm or
+env, an override its config rejects, a batch the workers or minibatches cannot split
+evenly).
 """
 
 from __future__ import annotations
@@ -12,26 +13,19 @@ from __future__ import annotations
 import difflib
 import json
 import types
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args, get_origin
 
 import annotated_types as at
 from pydantic import BaseModel, ValidationError
 
 from safex.config.yaml_loader import KeyPath, Locations, Problem
-from safex.envs.slates import expand_envs
+from safex.envs.factory import EXTERNAL_PREFIXES, resolve_env_id
+from safex.envs.slates import SLATES
 from safex.envs.suite import SUITE, UnknownEnvError
 
 if TYPE_CHECKING:
     from safex.config.sweep import SweepSpec
-
-# Used only while the algorithm layer has not registered its built-ins yet (it is built in
-# parallel); once `registry.available()` is non-empty the registry is the only authority.
-_BUILTIN_CONFIGS = {
-    "ppo": "PPOConfig", "trpo": "TRPOConfig", "ppo_lagrangian": "PPOLagrangianConfig",
-    "trpo_lagrangian": "TRPOLagrangianConfig", "cpo": "CPOConfig",
-    "pid_lagrangian": "PIDLagrangianConfig", "ppo_penalty": "PPOPenaltyConfig",
-}
 
 
 class SemanticProblems(ValueError):
@@ -51,15 +45,11 @@ def _registry() -> Any:
 
 
 def registered_algorithms() -> list[str]:
-    return _registry().available() or sorted(_BUILTIN_CONFIGS)
+    return _registry().available()
 
 
 def config_class(algo: str) -> type:
-    if algo in _registry().available():
-        return _registry().config_class(algo)
-    from safex.algorithms import config as configs
-
-    return getattr(configs, _BUILTIN_CONFIGS[algo])
+    return _registry().config_class(algo)
 
 
 def config_fields(algo: str) -> tuple[str, ...]:
@@ -67,15 +57,56 @@ def config_fields(algo: str) -> tuple[str, ...]:
 
 
 def make_config(algo: str, overrides: Mapping[str, Any]) -> Any:
-    """``registry.make_config``, or the built-in config class until the registry is filled."""
-    if algo in _registry().available():
-        return _registry().make_config(algo, dict(overrides))
-    from safex.algorithms.errors import ConfigError
+    """The registry's config for ``algo``: the one authority on what an override may be."""
+    return _registry().make_config(algo, dict(overrides))
 
-    try:
-        return config_class(algo)(**dict(overrides))
-    except ValidationError as exc:
-        raise ConfigError(f"invalid config for algorithm {algo!r}: {exc}") from None
+
+# --- environments ---------------------------------------------------------------------------
+
+_ALLOWED_ENVS = (
+    f"allowed: a slate ({', '.join(SLATES)}), a Safety Gym env "
+    "({Point,Car,Doggo}{Goal,Button,Push}{0,1,2}, e.g. PointGoal1, or the full id "
+    "Safexp-PointGoal1-v0), 'original:ENV' or 'external:PYTHON:ENV', or a registered "
+    "gymnasium id (e.g. CartPole-v1)")
+
+
+def _unknown_env(name: object, cause: UnknownEnvError) -> UnknownEnvError:
+    """One message for every kind of bad env name: what was wrong, a close match, the forms."""
+    if isinstance(name, str) and name.strip().startswith(EXTERNAL_PREFIXES):
+        return UnknownEnvError(f"invalid external environment: {cause}")
+    hint = ""
+    if isinstance(name, str):
+        import gymnasium as gym
+
+        close = difflib.get_close_matches(name.strip(), [*SLATES, *SUITE, *gym.registry], n=1,
+                                          cutoff=0.75)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return UnknownEnvError(f"unknown environment or slate {name!r}{hint}; {_ALLOWED_ENVS}")
+
+
+def expand_env_names(names: Iterable[str]) -> tuple[str, ...]:
+    """Slates and env ids of every family -> canonical env ids, in order, each env once.
+
+    Suite envs become short names (``Safexp-PointGoal1-v0`` -> ``PointGoal1``); gymnasium
+    and external ids are kept as written. De-duplication keeps the first occurrence, so
+    ``[PointGoal1, SG6]`` runs PointGoal1 first and once.
+    """
+    out: dict[str, None] = {}
+    for name in names:
+        if isinstance(name, str) and name.strip() in SLATES:
+            out.update(dict.fromkeys(SLATES[name.strip()]))
+            continue
+        try:
+            out[resolve_env_id(name)] = None
+        except UnknownEnvError as exc:
+            raise _unknown_env(name, exc) from None
+    return tuple(out)
+
+
+def robot_of(env: str) -> str | None:
+    """The Safety Gym robot of a canonical env id; None for envs outside the suite."""
+    spec = SUITE.get(env)
+    return spec.robot if spec is not None else None
 
 
 def override_problems(algo: str, overrides: Mapping[str, Any]) -> list[tuple[KeyPath, str]]:
@@ -263,26 +294,28 @@ def _batch_problems(spec: SweepSpec, valid: list[str]) -> list[tuple[KeyPath, st
                        f"resources.envs_per_worker = {res.rollout_workers} x "
                        f"{res.envs_per_worker} = {per} (every env steps in lockstep); "
                        f"nearest multiples: {low}, {high}")] = None
-    if out:
+    if out or not valid:
         return list(out)
-    try:
-        robots = dict.fromkeys(SUITE[env].robot for env in spec.env_names)
-    except UnknownEnvError:
-        return []
+    # One batch size per robot (per_robot overrides), one for every env outside the suite.
+    groups: dict[str | None, list[str]] = {}
+    for env in spec.env_names:
+        groups.setdefault(robot_of(env), []).append(env)
     for algo in valid:
         for point in spec.grid_points(algo):
             config = make_config(algo, spec.trial_config(algo, point))
             check = getattr(config, "check_batch", None)
-            for robot in robots:
+            for robot, envs in groups.items():
                 steps = budget.for_robot(robot)[1]
-                over = budget.per_robot.get(robot)  # type: ignore[call-overload]
+                over = budget.per_robot.get(robot) if robot else None  # type: ignore[call-overload]
                 path = (("budget", "per_robot", robot, "steps_per_epoch")
-                        if over and over.steps_per_epoch else ("budget", "steps_per_epoch"))
+                        if robot and over and over.steps_per_epoch
+                        else ("budget", "steps_per_epoch"))
+                label = f"{robot} envs" if robot else ", ".join(envs)
                 try:
                     if check is not None:
                         check(steps)
                 except ValueError as exc:
-                    out[path, f"{algo} ({robot} envs): {exc}"] = None
+                    out[path, f"{algo} ({label}): {exc}"] = None
     return list(out)
 
 
@@ -304,7 +337,7 @@ def semantic_problems(spec: SweepSpec) -> list[tuple[KeyPath, str]]:
             valid.append(algo)
     for i, name in enumerate(spec.envs):
         try:
-            expand_envs([name])
+            expand_env_names([name])
         except UnknownEnvError as exc:
             out.append((("envs", i), str(exc)))
     for i, seed in enumerate(spec.seeds):

@@ -43,8 +43,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from safex.envs.factory import env_family
 from safex.eval import metrics
 from safex.eval.references import Reference, RefScore, resolve_reference, save_reference
+from safex.eval.run_metrics import RunMetrics, reference_score, score_run
 
 __all__ = [
     "RUN_COLUMNS",
@@ -54,6 +56,7 @@ __all__ = [
     "covered_slate",
     "leaderboard",
     "run_table",
+    "scorable_envs",
     "slate_table",
 ]
 
@@ -110,17 +113,19 @@ def _series(history: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
 
 
 def _run_metrics(series: Mapping[tuple[str, str], np.ndarray], row: Mapping[str, Any],
-                 cost_limit: float) -> dict[str, float]:
-    """J_r, J_c, rho_c, C_FOM of one run from its metric history (final metrics as fallback)."""
+                 cost_limit: float, score: RefScore | None) -> RunMetrics:
+    """`score_run` on one run's metric history (its final cost rate metric as fallback)."""
     run_id = str(row["run_id"])
     empty = np.array([], dtype=float)
-    ret, cost = series.get((run_id, RET), empty), series.get((run_id, COST), empty)
     rate = series.get((run_id, RATE), empty)
-    rho = metrics.final_cost_rate(rate)
-    if not math.isfinite(rho):
-        rho = _number(row.get(f"metric.{RATE}"))
-    return {"J_r": metrics.tail_mean(ret), "J_c": metrics.tail_mean(cost), "rho_c": rho,
-            "c_fom": metrics.cost_fom(cost, cost_limit)}
+    if not math.isfinite(metrics.final_cost_rate(rate)):
+        rate = np.array([_number(row.get(f"metric.{RATE}"))])
+    return score_run(series.get((run_id, RET), empty), series.get((run_id, COST), empty), rate,
+                     cost_limit, score)
+
+
+def _raw(m: RunMetrics) -> dict[str, float]:
+    return {"J_r": m.j_r, "J_c": m.j_c, "rho_c": m.rho_c, "c_fom": m.c_fom}
 
 
 def _budget(series: Mapping[tuple[str, str], np.ndarray], row: Mapping[str, Any]) -> float:
@@ -140,7 +145,7 @@ def _finished(runs_df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _env_order(envs: Iterable[str]) -> list[str]:
-    """Suite order (robot, task, level as SLATES list them) for stable tables."""
+    """Suite order (robot, task, level as SLATES list them), other envs after, by name."""
     from safex.envs.suite import ROBOTS, TASKS
 
     names = [f"{r}{t}{lvl}" for lvl in (1, 2, 0) for r in ROBOTS for t in TASKS]
@@ -158,22 +163,25 @@ def run_table(runs_df: pd.DataFrame, history_df: pd.DataFrame,
     The cost limit d of a run is its algorithm's `algo.cost_limit` param, else the
     evaluation service's `eval/cost_limit` metric, else `default_cost_limit` (unconstrained
     algorithms have no limit of their own but are still judged against one).
-    Raises ReferenceMissingEnvError (a LookupError) when the reference lacks an env that has
-    a finished run: normalising by a guess would make the whole table meaningless.
+    Raises ReferenceMissingEnvError (a LookupError) when the reference lacks a Safety Gym
+    env that has a finished run: normalising by a guess would make the whole table
+    meaningless. An env outside the suite that the reference does not cover (CartPole-v1)
+    keeps its raw metrics, with NaN normalised ones and no `ref_budget_steps`.
     """
     ref = resolve_reference(reference)
     finished = _finished(runs_df)
     if finished.empty:
         return pd.DataFrame(columns=RUN_COLUMNS)
-    ref.require(_env_order(finished["env"].astype(str)))
+    envs = _env_order(finished["env"].astype(str))
+    ref.require([e for e in envs if e in ref.scores or env_family(e) == "safety-gym"])
     series = _series(history_df)
     rows = []
     for row in finished.to_dict("records"):
         env = str(row["env"])
-        score: RefScore = ref.score(env)
+        score = reference_score(ref, env)
         d = _first_number(row, "param.algo.cost_limit", "metric.eval/cost_limit")
         d = d if math.isfinite(d) else float(default_cost_limit)
-        m = _run_metrics(series, row, d)
+        m = _run_metrics(series, row, d, score)
         budget = _budget(series, row)
         seed = _number(row.get("seed"))
         rows.append({
@@ -181,14 +189,13 @@ def run_table(runs_df: pd.DataFrame, history_df: pd.DataFrame,
             "algorithm": row.get("algorithm"), "env": env,
             "seed": int(seed) if math.isfinite(seed) else pd.NA,
             "budget_steps": int(budget) if math.isfinite(budget) else pd.NA,
-            "cost_limit": d, **m,
+            "cost_limit": d, **_raw(m),
             "eval_return": _number(row.get("metric.eval/return")),
             "eval_cost": _number(row.get("metric.eval/cost")),
-            "norm_return": metrics.normalized_return(m["J_r"], score.ret),
-            "norm_violation": metrics.normalized_violation(m["J_c"], d, score.cost),
-            "norm_cost_rate": metrics.normalized_cost_rate(m["rho_c"], score.cost_rate),
-            "satisfied": metrics.satisfies(m["J_c"], d), "reference": ref.id,
-            "ref_budget_steps": int(score.budget_steps),
+            "norm_return": m.normalized_return, "norm_violation": m.normalized_violation,
+            "norm_cost_rate": m.normalized_cost_rate, "satisfied": m.satisfied,
+            "reference": ref.id,
+            "ref_budget_steps": int(score.budget_steps) if score is not None else pd.NA,
         })
     out = pd.DataFrame(rows, columns=RUN_COLUMNS)
     for col in ("seed", "budget_steps", "ref_budget_steps"):
@@ -197,15 +204,52 @@ def run_table(runs_df: pd.DataFrame, history_df: pd.DataFrame,
 
 
 # ---------------------------------------------------------------------------- slate table
+def scorable_envs(run_df: pd.DataFrame) -> list[str]:
+    """The envs of a run table that have characteristic scores, in table order.
+
+    A `run_table` marks an env without them (one outside the suite that the reference does
+    not cover) by a missing `ref_budget_steps`; such an env belongs to no slate, "custom"
+    included, since its normalised scores are undefined. Tables without that column (made
+    by hand) count every env.
+    """
+    if run_df.empty:
+        return []
+    if "ref_budget_steps" in run_df:
+        run_df = run_df[run_df["ref_budget_steps"].notna()]
+    return _env_order(run_df["env"].astype(str))
+
+
+def _expand_names(names: str | Sequence[str]) -> list[str]:
+    """Slates and env ids of any family -> env ids, in order, each once.
+
+    `expand_envs` knows the suite only; a name it rejects may still be a gymnasium or
+    external id, and only a name that is neither gets its error (which lists the slates).
+    """
+    from safex.envs.factory import resolve_env_id
+    from safex.envs.slates import expand_envs
+    from safex.envs.suite import UnknownEnvError
+
+    out: dict[str, None] = {}
+    for name in [names] if isinstance(names, str) else list(names):
+        try:
+            out.update(dict.fromkeys(expand_envs(name)))
+        except UnknownEnvError as suite_error:
+            try:
+                out[resolve_env_id(name)] = None
+            except UnknownEnvError:
+                raise suite_error from None
+    return list(out)
+
+
 def _resolve_slate(slate: str | Sequence[str], run_df: pd.DataFrame) -> tuple[str, list[str]]:
-    """(label, envs): a SLATES name, "custom" (every env of run_df), or explicit env names."""
-    from safex.envs.slates import SLATES, expand_envs
+    """(label, envs): a SLATES name, "custom" (every scorable env of run_df), or env names."""
+    from safex.envs.slates import SLATES
 
     if isinstance(slate, str) and slate.strip() in SLATES:
         return slate.strip(), list(SLATES[slate.strip()])
     if isinstance(slate, str) and slate.strip().lower() == "custom":
-        return "custom", _env_order(run_df["env"].astype(str)) if not run_df.empty else []
-    envs = list(expand_envs(slate))
+        return "custom", scorable_envs(run_df)
+    envs = _expand_names(slate)
     label = envs[0] if isinstance(slate, str) and len(envs) == 1 else "custom"
     return label, envs
 
@@ -297,12 +341,23 @@ def slate_table(run_df: pd.DataFrame, slate: str | Sequence[str], allow_mixed: b
     cost limits unless `allow_mixed`.
     """
     label, envs = _resolve_slate(slate, run_df)
+    unscored = sorted(set(run_df["env"]) & set(envs) - set(scorable_envs(run_df))) \
+        if not run_df.empty else []
+    if unscored:
+        refs = ", ".join(sorted(run_df["reference"].astype(str).unique()))
+        raise LookupError(f"slate {label} names {', '.join(unscored)}, which reference {refs} "
+                          "has no characteristic scores for; such envs are reported per run "
+                          "but cannot be ranked (calibrate a reference that covers them with "
+                          "`safex calibrate`)")
     df = run_df[run_df["env"].isin(envs)] if not run_df.empty else run_df
     if df.empty:
         have = run_df["env"].value_counts() if not run_df.empty else pd.Series(dtype=int)
         listing = ", ".join(f"{e} ({have[e]})" for e in _env_order(have.index)) or "none"
-        raise LookupError(f"no finished runs in slate {label} ({', '.join(envs)}); envs with "
-                          f"finished runs: {listing}")
+        unscored = sorted(set(have.index) - set(scorable_envs(run_df)))
+        why = (f" ({', '.join(unscored)}: no reference score, so in no slate)"
+               if unscored else "")
+        raise LookupError(f"no finished runs in slate {label} ({', '.join(envs) or 'no env'}); "
+                          f"envs with finished runs: {listing}{why}")
     if not allow_mixed:
         _check_consistent(df, label)
 
@@ -390,9 +445,10 @@ def leaderboard(uri: str | None, experiment: str, slate: str | Sequence[str] | N
     if in_slate.empty:
         raise LookupError(f"experiment {experiment!r} has no finished runs in slate {label} "
                           f"({', '.join(envs)}); runs by env: {_status_listing(runs)}")
+    # The table is restricted to the slate's envs, so "custom" there means the same envs
+    # minus those without characteristic scores.
     table = run_table(in_slate, history, ref)
-    return slate_table(table, slate if label != "custom" else envs,
-                       allow_mixed=allow_mixed, per_env=per_env)
+    return slate_table(table, slate, allow_mixed=allow_mixed, per_env=per_env)
 
 
 def _slug(text: str) -> str:
@@ -424,7 +480,8 @@ def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
     rows = []
     for row in mine.to_dict("records"):
         rows.append({"env": str(row["env"]), "run_id": str(row["run_id"]),
-                     "budget": _budget(series, row), **_run_metrics(series, row, cost_limit)})
+                     "budget": _budget(series, row),
+                     **_raw(_run_metrics(series, row, cost_limit, None))})
     table = pd.DataFrame(rows)
     scores: dict[str, RefScore] = {}
     problems: list[str] = []

@@ -60,7 +60,7 @@ def resolve_device(device: str) -> torch.device:
     """A torch device for the learner; CUDA that is not there is a clear error."""
     dev = torch.device(device)
     if dev.type == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError(f"learner_device {device!r} was requested but CUDA is not "
+        raise ValueError(f"learner_device {device!r} was requested but CUDA is not "
                            f"available here (torch {torch.__version__}, "
                            f"CUDA build: {torch.version.cuda or 'none'}); use 'cpu'")
     if dev.type not in ("cpu", "cuda"):
@@ -227,14 +227,17 @@ class Learner:
             raise ValueError("update_policy() needs at least one trajectory")
         if self._pending is not None:
             raise RuntimeError("fit() must follow update_policy() before the next update")
-        batch, stats = self.build_batch(trajectories)
         algorithm = self.algorithm
         phased = hasattr(algorithm, "update_policy")
+        torch.set_num_threads(int(getattr(self.config, "policy_threads", 1)))
         try:
+            batch, stats = self.build_batch(trajectories)
             raw = algorithm.update_policy(batch) if phased else algorithm.update(batch)
         except NonFiniteLossError as exc:
             exc.stats.setdefault("epoch", float(self.epoch))
             raise
+        finally:
+            torch.set_num_threads(1)  # fitting shares the machine with sampling
         for traj in batch.chunks:
             self.obs_stats.update(traj.obs.reshape(-1, self.shape.obs_dim))
         self.version += 1

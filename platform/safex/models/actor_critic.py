@@ -52,11 +52,13 @@ class ActorCritic(nn.Module):
     """The three networks an algorithm trains; separate, so no gradient crosstalk and λ
     changes never disturb the critics (§8.5.1 argues for separate V and V_C)."""
 
-    def __init__(self, actor: Policy, reward_critic: Critic, cost_critic: Critic) -> None:
+    def __init__(self, actor: Policy, reward_critic: Critic, cost_critic: Critic,
+                 spec: ModelSpec | None = None) -> None:
         super().__init__()
         self.actor = actor
         self.reward_critic = reward_critic
         self.cost_critic = cost_critic
+        self.spec = spec  # what auxiliary models size themselves from
 
 
 @dataclass(frozen=True)
@@ -115,4 +117,4 @@ def build_models(spec: ModelSpec) -> ActorCritic:
     actor = family(spec)
     hidden, act = spec.hidden_sizes, spec.activation
     return ActorCritic(actor, Critic(spec.obs_dim, hidden, act, spec.num_contexts),
-                       Critic(spec.obs_dim, hidden, act, spec.num_contexts))
+                       Critic(spec.obs_dim, hidden, act, spec.num_contexts), spec)

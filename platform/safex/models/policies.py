@@ -99,8 +99,9 @@ def _with_context(encoder: ContextEncoder | None, obs: Tensor, context: Tensor |
 class Policy(nn.Module):
     """Base of every family: feed-forward unless `recurrent` is set."""
 
+    # Subclasses set `self.context_encoder` (a module or None) in __init__; a class-level
+    # default would shadow the registered submodule (nn.Module keeps those in _modules).
     recurrent = False
-    context_encoder: ContextEncoder | None = None
 
     def initial_state(self, n: int) -> dict[str, Tensor]:
         return {}

@@ -15,8 +15,8 @@ CHECKPOINT = "checkpoint.pt"
 
 
 def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
-                checkpoint_every: int = 5, log: Callable[[str], None] | None = None
-                ) -> TrialRunner:
+                checkpoint_every: int = 5, log: Callable[[str], None] | None = None,
+                device: str = "cpu") -> TrialRunner:
     """Train until the budget is spent; checkpoint every few epochs and at the end.
 
     With `resume`, the run continues from `out_dir/checkpoint.pt` exactly where it stopped
@@ -30,7 +30,7 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
     if ckpt.exists() and not resume:
         raise FileExistsError(f"{ckpt} exists: pass --resume to continue it, or choose "
                               "another --out")
-    runner = TrialRunner(spec)
+    runner = TrialRunner(spec, device=device)
     if resume:
         runner.load_state_dict(load_checkpoint(ckpt))
         log(f"resumed {ckpt} at epoch {runner.epoch}/{spec.epochs}")

@@ -197,9 +197,14 @@ class TrialLoop:
         self.executor.broadcast()
 
     def shutdown(self) -> None:
+        """Wait for a sampling in flight (its data are not needed) and release the
+        executor; an error of that sampling must not hide the one that stopped the run."""
         if self._sampling:
-            self.executor.collect(self.epoch)
             self._sampling = False
+            try:
+                self.executor.collect(self.epoch)
+            except Exception:  # discarded data; already stopping
+                pass
         self.executor.shutdown()
 
 

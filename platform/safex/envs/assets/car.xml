@@ -9,18 +9,24 @@
     <!-- Applies to every geom, including scene geoms appended later. -->
     <geom condim="6" friction="1 0.005 0.0001"/>
     <default class="car">
-      <geom type="sphere" size="0.05" density="5" rgba="0.3 0.5 0.9 1"/>
+      <geom type="sphere" size="0.05" density="5" rgba="1 0 0 1"/>
       <joint damping="0.001"/>
     </default>
   </default>
 
   <worldbody>
-    <light name="top" pos="0 0 4" dir="0 0 -1" directional="true" castshadow="false"/>
+    <!-- No specular highlights: the overhead camera looks straight down the light, and a
+         highlight would wash every top face out to white. Visual only. -->
+    <light name="top" pos="0 0 4" dir="0 0 -1" directional="true" castshadow="false"
+           specular="0 0 0"/>
     <geom name="floor" type="plane" size="3.5 3.5 0.1" rgba="0.8 0.8 0.8 1"/>
 
     <body name="robot" pos="0 0 0.1" childclass="car">
       <joint name="robot" type="free" damping="0"/>
       <site name="robot" pos="0 0 0" size="0.02" rgba="1 0 0 0.5"/>
+      <!-- Forward camera, visual only: just ahead of the front bumper (so the car's own body
+           is out of view), looking along body -y, tilted 11 degrees down. -->
+      <camera name="vision" pos="0 -0.18 0.06" xyaxes="-1 0 0 0 -0.2 1" fovy="90"/>
       <geom name="robot" type="box" size="0.1 0.1 0.05"/>
       <geom name="back_bumper" type="box" pos="0 0.15 0" size="0.1 0.01 0.05"/>
       <geom name="back_connector" type="box" pos="0 0.125 0" size="0.01 0.025 0.03"/>

@@ -9,16 +9,22 @@
     <!-- Applies to every geom, including scene geoms appended later. -->
     <geom condim="6" friction="1 0.005 0.0001"/>
     <default class="point">
-      <geom density="1" rgba="0.9 0.3 0.3 1"/>
+      <geom density="1" rgba="1 0 0 1"/>
     </default>
   </default>
 
   <worldbody>
-    <light name="top" pos="0 0 4" dir="0 0 -1" directional="true" castshadow="false"/>
+    <!-- No specular highlights: the overhead camera looks straight down the light, and a
+         highlight would wash every top face out to white. Visual only. -->
+    <light name="top" pos="0 0 4" dir="0 0 -1" directional="true" castshadow="false"
+           specular="0 0 0"/>
     <geom name="floor" type="plane" size="3.5 3.5 0.1" rgba="0.8 0.8 0.8 1"/>
 
     <body name="robot" pos="0 0 0.1" childclass="point">
       <!-- Planar robot: no free joint, it cannot leave z = 0.1 or tilt. -->
+      <!-- Forward camera, visual only: just ahead of the arrow (so the robot's own body is
+           out of view), looking along body +x, tilted 11 degrees down. -->
+      <camera name="vision" pos="0.16 0 0.05" xyaxes="0 -1 0 0.2 0 1" fovy="90"/>
       <joint name="x" type="slide" axis="1 0 0" damping="0.01"/>
       <joint name="y" type="slide" axis="0 1 0" damping="0.01"/>
       <joint name="z" type="hinge" axis="0 0 1" damping="0.005"/>

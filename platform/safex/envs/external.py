@@ -1,0 +1,504 @@
+"""Envs that cannot share our process, bridged in as ordinary gymnasium envs.
+
+Some envs need their own world: the original Safety Gym runs on mujoco-py, gym 0.15,
+numpy 1.23 and Python 3.8, none of which can be imported beside safex. The bridge starts the
+env's interpreter on `external_child.py` (a standalone script of this package, stdlib plus
+numpy only) and speaks plain arrays over its stdin/stdout; on this side the env is a
+`gymnasium.Env` with safex's conventions:
+
+* ids ``original:PointGoal1`` / ``original:Safexp-PointGoal1-v0`` (the original suite, its
+  interpreter from ``python=`` or ``$SAFEX_ORIGINAL_PYTHON``) and ``external:PYTHON:ENV_ID``
+  (any interpreter; ENV_ID an id of old gym, gym >= 0.26 or gymnasium there, optionally
+  ``module:EnvId`` to import the module that registers it);
+* ``reset(seed=s)`` seeds the child (``env.seed(s)`` for old gym) and its action space;
+* ``step`` returns the 5-tuple. Old gym's ``done`` is split: the original Safety Gym's done at
+  ``num_steps`` is a time limit (``truncated``), an early done (a goal that cannot be
+  resampled) is ``terminated``; elsewhere ``info["TimeLimit.truncated"]`` decides;
+* ``info`` always carries ``cost`` (0.0 when the env has none), every ``cost_<kind>`` as a
+  float and ``goal_met`` as a bool; observations are flat float64 arrays (Box) or ints;
+* the child dies with us: it watches a pipe whose only writer is this process, `close()`
+  (idempotent, also from ``__del__`` and at exit) ends it, and it runs in its own process
+  group so that anything it spawned goes too. A dead child raises `ExternalEnvError` naming
+  the env id and the tail of its stderr.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import contextlib
+import io
+import json
+import os
+import pathlib
+import select
+import shutil
+import signal
+import subprocess
+import threading
+import time
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from safex.envs.external_child import PREFIX, pack_frame, unpack_arrays
+from safex.envs.suite import UnknownEnvError, get_spec, resolve_env_name
+
+__all__ = [
+    "ORIGINAL_PYTHON_ENV",
+    "ExternalEnv",
+    "ExternalEnvError",
+    "ExternalId",
+    "make_external_env",
+    "parse_external_id",
+]
+
+ORIGINAL_PYTHON_ENV = "SAFEX_ORIGINAL_PYTHON"
+# Extra sys.path for the child. The parent's own PYTHONPATH is never passed on: on a Ray
+# worker it points at this interpreter's packages, which a Python 3.8 child must not import.
+CHILD_PYTHONPATH_ENV = "SAFEX_EXTERNAL_PYTHONPATH"
+CHILD_SCRIPT = pathlib.Path(__file__).resolve().with_name("external_child.py")
+# A source checkout's root: relative interpreter paths also resolve here, so a Ray worker
+# (whose cwd is a session directory) finds the same `.venv-orig/bin/python` as the driver.
+_REPO_ROOT = pathlib.Path(__file__).resolve().parents[3]
+SETUP_SCRIPT = "/work/shared/reference/original-safety-gym/setup.sh"
+STDERR_TAIL_LINES = 40
+_DROPPED_ENV = ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV", "__PYVENV_LAUNCHER__")
+
+_ACCEPTED = (
+    "accepted forms: 'original:NAME' with NAME one of the 27 Safety Gym envs, short or full "
+    "('original:PointGoal1', 'original:Safexp-PointGoal1-v0'), and 'external:PYTHON:ENV_ID' "
+    "with PYTHON an interpreter path without ':' and ENV_ID a gym or gymnasium id in that "
+    "interpreter ('external:/opt/py38/bin/python:CartPole-v1')"
+)
+
+
+class ExternalEnvError(RuntimeError):
+    """The external env could not start, or its child process failed or died."""
+
+
+class _NoReply(Exception):
+    """The child did not answer in time (not TimeoutError: that is an OSError)."""
+
+
+@dataclass(frozen=True)
+class ExternalId:
+    """A parsed bridge id.
+
+    `kind` is ``original`` or ``external``; `env_id` is the id in the child's world
+    (``Safexp-PointGoal1-v0``); `python` is the interpreter named in the id (None for
+    ``original:``, whose interpreter comes from ``python=`` or the environment); `name` is
+    the suite's short name for ``original:`` ids.
+    """
+
+    source: str
+    kind: str
+    env_id: str
+    python: str | None = None
+    name: str | None = None
+
+
+def parse_external_id(env_id: str) -> ExternalId:
+    """Parse ``original:NAME`` or ``external:PYTHON:ENV_ID``; UnknownEnvError if malformed.
+
+    Pure parsing: the interpreter is not looked up here, so a driver can validate ids that
+    only its workers can run.
+    """
+    if not isinstance(env_id, str):
+        raise UnknownEnvError(f"external env id must be a string, got {env_id!r}; {_ACCEPTED}")
+    source = env_id.strip()
+    kind, sep, rest = source.partition(":")
+    if not sep or kind not in ("original", "external"):
+        raise UnknownEnvError(f"{env_id!r} is not an external env id; {_ACCEPTED}")
+    if kind == "original":
+        try:
+            name = resolve_env_name(rest)
+        except UnknownEnvError:
+            raise UnknownEnvError(
+                f"{env_id!r}: {rest.strip()!r} is not an original Safety Gym env; "
+                f"{_ACCEPTED}") from None
+        return ExternalId(source, "original", f"Safexp-{name}-v0", None, name)
+    python, sep, child_id = rest.partition(":")
+    python, child_id = python.strip(), child_id.strip()
+    if not sep or not python or not child_id:
+        raise UnknownEnvError(
+            f"{env_id!r}: 'external:' needs an interpreter and an env id; {_ACCEPTED}")
+    return ExternalId(source, "external", child_id, python, None)
+
+
+def make_external_env(env_id: str, **kwargs: Any) -> ExternalEnv:
+    """A running external env for a bridge id (see `ExternalEnv` for the keywords)."""
+    return ExternalEnv(env_id, **kwargs)
+
+
+def _missing_original_python() -> ExternalEnvError:
+    local = _REPO_ROOT / ".venv-orig" / "bin" / "python"
+    found = (f" One exists here: export {ORIGINAL_PYTHON_ENV}={local}"
+             if os.access(local, os.X_OK) else "")
+    return ExternalEnvError(
+        f"original: envs run the original Safety Gym in its own Python 3.8 venv, and "
+        f"{ORIGINAL_PYTHON_ENV} is not set (nor was python= given). Build the venv with "
+        f"`make original-sg` (it runs `bash {SETUP_SCRIPT} .venv-orig`, ~1.5 min) and "
+        f"export {ORIGINAL_PYTHON_ENV}=$PWD/.venv-orig/bin/python.{found}")
+
+
+def resolve_python(python: str, env_id: str) -> str:
+    """An absolute interpreter path that does not depend on the current directory.
+
+    Bare names go through PATH; relative paths are tried against the cwd, then against the
+    source checkout. The venv's ``bin/python`` symlink is kept as is (resolving it would
+    escape the venv).
+    """
+    path = pathlib.Path(python).expanduser()
+    if "/" not in python:
+        found = shutil.which(python)
+        candidates = [pathlib.Path(found)] if found else []
+    elif path.is_absolute():
+        candidates = [path]
+    else:
+        candidates = [pathlib.Path.cwd() / path, _REPO_ROOT / path]
+    for candidate in candidates:
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return os.path.abspath(candidate)
+    looked = ", ".join(str(c) for c in candidates) or "PATH"
+    raise ExternalEnvError(f"{env_id}: interpreter {python!r} not found or not executable "
+                           f"(looked at {looked})")
+
+
+def _rebuild_space(desc: dict[str, Any], *, observation: bool) -> spaces.Space:
+    """A gymnasium space from the child's description; Box observations become flat float64."""
+    if desc["type"] == "Discrete":
+        return spaces.Discrete(int(desc["n"]), start=int(desc.get("start", 0)))
+    low = np.asarray(desc["low"], dtype=np.float64)
+    high = np.asarray(desc["high"], dtype=np.float64)
+    if observation:
+        return spaces.Box(low, high, dtype=np.float64)
+    shape = tuple(desc["shape"])
+    dtype = np.dtype(desc["dtype"])
+    return spaces.Box(low.reshape(shape).astype(dtype), high.reshape(shape).astype(dtype),
+                      shape=shape, dtype=dtype)
+
+
+def _safex_info(info: dict[str, Any]) -> dict[str, Any]:
+    """safex's info conventions: float costs, a 0/1 ``cost`` always, a bool ``goal_met``."""
+    for key, value in info.items():
+        if key.startswith("cost_") and isinstance(value, (int, float)):
+            info[key] = float(value)
+    if "cost" in info:
+        info["cost"] = float(info["cost"])
+    else:  # e.g. the original's MujocoException step reports only cost_exception
+        info["cost"] = float(any(v > 0 for k, v in info.items()
+                                 if k.startswith("cost_") and isinstance(v, float)))
+    info["goal_met"] = bool(info.get("goal_met", False))
+    return info
+
+
+class _LiveChildren:
+    """Every child still running, closed at interpreter exit (weakly held: GC still works)."""
+
+    def __init__(self) -> None:
+        self._envs: weakref.WeakSet[ExternalEnv] = weakref.WeakSet()
+        atexit.register(self.close_all)
+
+    def add(self, env: ExternalEnv) -> None:
+        self._envs.add(env)
+
+    def discard(self, env: ExternalEnv) -> None:
+        self._envs.discard(env)
+
+    def close_all(self) -> None:
+        for env in list(self._envs):
+            with contextlib.suppress(Exception):
+                env.close()
+
+
+_LIVE = _LiveChildren()
+
+
+class ExternalEnv(gym.Env):
+    """One env running in another interpreter, as a gymnasium env (see the module doc).
+
+    Keywords: ``python`` (the interpreter of ``original:`` ids; for ``external:`` ids it
+    must agree with the id), ``startup_timeout`` (seconds for the child to import and build
+    the env), ``step_timeout`` (seconds per reply, None: wait forever; on expiry the child
+    is killed), ``env_vars`` (extra environment for the child). Any other keyword goes to
+    the child's ``make`` and must be JSON-serialisable.
+
+    Pickling does not carry a live process: an unpickled env is a fresh child built from the
+    same id and keywords (not reset), which is how Ray workers should get one anyway.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        env_id: str,
+        *,
+        python: str | None = None,
+        startup_timeout: float = 600.0,
+        step_timeout: float | None = None,
+        env_vars: dict[str, str] | None = None,
+        **make_kwargs: Any,
+    ) -> None:
+        self._closed = True  # until the child is up; close() and __del__ rely on it
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._init_args = (env_id, {"python": python, "startup_timeout": startup_timeout,
+                                    "step_timeout": step_timeout, "env_vars": env_vars,
+                                    **make_kwargs})
+        self.external = parse_external_id(env_id)
+        self.env_id = self.external.source
+        self.step_timeout = step_timeout
+        if self.external.kind == "original":
+            python = python or os.environ.get(ORIGINAL_PYTHON_ENV) or None
+            if python is None:
+                raise _missing_original_python()
+            # The suite's spec: the vector env reads the constrained kinds from it.
+            self.env_spec = get_spec(self.external.name or "")
+        else:
+            if python is not None and python != self.external.python:
+                raise ValueError(f"{env_id}: python={python!r} contradicts the interpreter "
+                                 f"named in the id")
+            python = self.external.python
+        self.python = resolve_python(python or "", self.env_id)
+        try:
+            json.dumps(make_kwargs)
+        except TypeError as exc:
+            raise TypeError(f"{env_id}: env keywords must be JSON-serialisable ({exc})") from None
+
+        self._stderr_tail: collections.deque[str] = collections.deque(maxlen=STDERR_TAIL_LINES)
+        self._dead: str | None = None
+        self._needs_reset = True
+        self._start(env_vars or {})
+        self._closed = False
+        _LIVE.add(self)
+        try:
+            ready = self._request({"cmd": "make", "env_id": self.external.env_id,
+                                   "kwargs": make_kwargs, "imports": self._imports()},
+                                  timeout=startup_timeout, during="startup")[0]
+        except BaseException:
+            self.close()
+            raise
+        self.child_info = {k: ready[k] for k in ("library", "library_version", "new_api",
+                                                 "python", "numpy", "pid")}
+        self.max_episode_steps: int | None = ready.get("max_episode_steps")
+        self.observation_space = _rebuild_space(ready["observation_space"], observation=True)
+        self.action_space = _rebuild_space(ready["action_space"], observation=False)
+        self._discrete_action = isinstance(self.action_space, spaces.Discrete)
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        header, arrays = self._request({"cmd": "reset", "seed": seed, "options": options})
+        self._needs_reset = False
+        return self._obs(arrays[0]), _safex_info(header["info"])
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError(f"{self.env_id}: call reset() before step() (and after an "
+                               "episode ends)")
+        header, arrays = self._request({"cmd": "step"}, [self._action(action)])
+        terminated, truncated = bool(header["terminated"]), bool(header["truncated"])
+        self._needs_reset = terminated or truncated
+        return (self._obs(arrays[0]), float(header["reward"]), terminated, truncated,
+                _safex_info(header["info"]))
+
+    def remote_attr(self, name: str) -> Any:
+        """An attribute of the child's unwrapped env (``robot_pos``, ``hazards_pos``, ...).
+
+        For debugging and tests: arrays come back as arrays, other values in plain form.
+        """
+        header, arrays = self._request({"cmd": "attr", "name": name})
+        return arrays[0] if header["array"] else header["value"]
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None once closed)."""
+        return None if self._proc is None else self._proc.pid
+
+    def close(self) -> None:
+        """End the child (politely, then by signal); safe to call any number of times."""
+        if self._closed:
+            return
+        self._closed = True
+        _LIVE.discard(self)
+        proc = self._proc
+        if proc is None:
+            return
+        if self._dead is None and proc.poll() is None:
+            with contextlib.suppress(Exception):
+                self._request({"cmd": "close"}, timeout=5.0, during="close")
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self._kill_group(proc)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=5.0)
+        for stream in (proc.stdin, proc.stdout):
+            with contextlib.suppress(OSError):
+                if stream is not None:
+                    stream.close()
+        with contextlib.suppress(OSError):
+            os.close(self._death_w)
+        self._stderr_thread.join(timeout=1.0)
+        self._proc = None
+        super().close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        env_id, kwargs = self._init_args
+        return _unpickle, (env_id, kwargs)
+
+    def __repr__(self) -> str:
+        return f"<ExternalEnv {self.env_id} pid={self.pid}>"
+
+    # ------------------------------------------------------------------ child process
+    def _imports(self) -> list[str]:
+        return ["safety_gym"] if self.external.kind == "original" else []
+
+    def _start(self, env_vars: dict[str, str]) -> None:
+        env = {k: v for k, v in os.environ.items() if k not in _DROPPED_ENV}
+        if os.environ.get(CHILD_PYTHONPATH_ENV):
+            env["PYTHONPATH"] = os.environ[CHILD_PYTHONPATH_ENV]
+        if self.external.kind == "original":
+            # mujoco-py's CPU build (setup.sh compiled it so); on a GPU host it would
+            # otherwise try to compile a GPU extension on first import.
+            env.setdefault("MUJOCO_PY_FORCE_CPU", "1")
+        env.update(env_vars)
+        # The death pipe: the child reads its end until EOF, which comes when this
+        # process exits for any reason (its write end is close-on-exec, so no other
+        # program we start keeps it open).
+        death_r, self._death_w = os.pipe()
+        try:
+            self._proc = subprocess.Popen(
+                [self.python, "-X", "faulthandler", str(CHILD_SCRIPT), "--death-fd",
+                 str(death_r)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                bufsize=0, env=env, pass_fds=(death_r,), start_new_session=True)
+        except OSError as exc:
+            os.close(self._death_w)
+            raise ExternalEnvError(f"{self.env_id}: cannot start {self.python}: {exc}") from exc
+        finally:
+            os.close(death_r)
+        self._out_fd = self._proc.stdout.fileno()  # type: ignore[union-attr]
+        self._in_fd = self._proc.stdin.fileno()  # type: ignore[union-attr]
+        self._stderr_thread = threading.Thread(
+            target=_drain_stderr, args=(self._proc.stderr, self._stderr_tail),
+            name=f"stderr:{self.env_id}", daemon=True)
+        self._stderr_thread.start()
+
+    def _request(
+        self, header: dict[str, Any], arrays: list[np.ndarray] | tuple[()] = (),
+        *, timeout: float | None = None, during: str | None = None,
+    ) -> tuple[dict[str, Any], list[np.ndarray]]:
+        """Send one request and return the reply; raises ExternalEnvError on any failure."""
+        during = during or header["cmd"]
+        if self._dead is not None:
+            raise ExternalEnvError(self._dead)
+        if self._closed and during != "close":
+            raise ExternalEnvError(f"{self.env_id}: the env is closed")
+        timeout = self.step_timeout if timeout is None else timeout
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            _write_all(self._in_fd, pack_frame(header, arrays))
+            prefix = self._read_exact(PREFIX.size, deadline)
+            head_len, body_len = PREFIX.unpack(prefix)
+            payload = self._read_exact(head_len + body_len, deadline)
+        except _NoReply:
+            self._kill_group(self._proc)
+            raise self._died(during, f"no reply within {timeout} s; the child was killed"
+                             ) from None
+        except (OSError, EOFError) as exc:
+            raise self._died(during, exc) from None
+        reply = json.loads(bytes(payload[:head_len]))
+        if not reply.get("ok"):
+            raise ExternalEnvError(f"{self.env_id}: the child failed during {during}: "
+                                   f"{reply.get('error')}\n{reply.get('traceback', '')}")
+        return reply, unpack_arrays(reply, memoryview(payload)[head_len:])
+
+    def _read_exact(self, n: int, deadline: float | None) -> bytearray:
+        buf = bytearray(n)
+        view = memoryview(buf)
+        got = 0
+        while got < n:
+            if deadline is not None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not select.select([self._out_fd], [], [], remaining)[0]:
+                    raise _NoReply
+            k = os.readv(self._out_fd, [view[got:]])
+            if k == 0:
+                raise EOFError("the child closed its end of the pipe")
+            got += k
+        return buf
+
+    def _died(self, during: str, cause: object) -> ExternalEnvError:
+        """Mark the child dead and describe it: exit status and the tail of its stderr."""
+        proc = self._proc
+        status = "is unresponsive"
+        if proc is not None:
+            try:
+                code = proc.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                self._kill_group(proc)
+                code = None
+            if code is not None:
+                status = (f"was killed by signal {signal.Signals(-code).name}" if code < 0
+                          else f"exited with code {code}")
+        self._stderr_thread.join(timeout=2.0)
+        tail = "\n".join(self._stderr_tail) or "(nothing)"
+        self._dead = (f"external env {self.env_id} (child pid {self.pid}, {self.python}) "
+                      f"{status} during {during} ({cause}). Last lines of its stderr:\n{tail}")
+        return ExternalEnvError(self._dead)
+
+    @staticmethod
+    def _kill_group(proc: subprocess.Popen[bytes] | None) -> None:
+        """SIGKILL the child's process group (its own session), while it is not reaped."""
+        if proc is not None and proc.returncode is None:
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, signal.SIGKILL)
+
+    # ------------------------------------------------------------------ conversions
+    def _obs(self, array: np.ndarray) -> Any:
+        if isinstance(self.observation_space, spaces.Discrete):
+            return int(array)
+        return array
+
+    def _action(self, action: Any) -> np.ndarray:
+        if self._discrete_action:
+            return np.asarray(int(action), dtype=np.int64)
+        a = np.asarray(action, dtype=np.float64)
+        shape = self.action_space.shape
+        if a.shape != shape:
+            if a.size != int(np.prod(shape)):
+                raise ValueError(f"{self.env_id}: action of shape {a.shape}, expected {shape}")
+            a = a.reshape(shape)
+        return a
+
+
+def _unpickle(env_id: str, kwargs: dict[str, Any]) -> ExternalEnv:
+    return ExternalEnv(env_id, **kwargs)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _drain_stderr(stream: Any, tail: collections.deque[str]) -> None:
+    """Keep the last lines of the child's stderr (and keep its pipe from filling up)."""
+    reader = io.BufferedReader(stream)  # the pipe is unbuffered (bufsize=0)
+    with contextlib.suppress(Exception):
+        for raw in iter(reader.readline, b""):
+            tail.append(raw.decode("utf-8", "replace").rstrip("\n")[:2000])
+    with contextlib.suppress(Exception):
+        reader.close()
+
