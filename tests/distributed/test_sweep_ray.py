@@ -23,6 +23,14 @@ from safex.orchestration.trial import METRIC_NAMES, TrialRunner
 pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("ray_session")]
 
 
+def _checkout_commit() -> str:
+    import subprocess
+
+    repo = pathlib.Path(__file__).resolve().parents[2]
+    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True, cwd=repo).stdout.strip()
+
+
 def _tracker(tmp_path: pathlib.Path, name: str) -> MlflowTracker:
     return MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", name)
 
@@ -96,7 +104,8 @@ def test_sweep_writes_parent_and_child_runs(tmp_path: pathlib.Path, sweep_file) 
         assert {tags["env"], tags["robot"], tags["task"], tags["level"], tags["seed"]} == {
             "PointGoal1", "Point", "Goal", "1", "0"}
         assert tags["algorithm"] in ("ppo", "ppo_lagrangian")
-        assert tags["safex.version"] and tags["git_commit"] and tags["ray.node_id"]
+        assert tags["safex.version"] and tags["ray.node_id"]
+        assert tags["git_commit"] == _checkout_commit()  # this checkout, not "unknown"
         # The fully resolved algorithm config, defaults included.
         assert run.data.params["algo.clip_ratio"] == "0.2"
         assert run.data.params["algo.hidden_sizes"] == "[16, 16]"

@@ -250,7 +250,56 @@ def _run(key: str, updates: int, models=None, algo=None):
 
 @pytest.mark.parametrize("key", ALL)
 def test_same_seed_same_parameters(key):
-    assert same(params(_run(key, 3)[0]), params(_run(key, 3)[0]))
+    trained = params(_run(key, 3)[0])
+    assert same(trained, params(_run(key, 3)[0]))
+    # A no-op update would pass the line above: the actor and both critics must have moved.
+    init = models_for(cfg(key, **EXTRA.get(key, {})))
+    for name in ("actor", "reward_critic", "cost_critic"):
+        before = params(getattr(init, name))
+        after = params(getattr(_run(key, 3)[0], name))
+        assert not same(before, after), f"{key}: {name} did not change"
+
+
+def _ppo_penalty_step(**overrides):
+    c = cfg("ppo_penalty", penalty_coef=5.0, **overrides)
+    m = models_for(c)
+    batch = make_batch(m)
+    algorithm_class("ppo_penalty")(c, m, seed=3).update_policy(batch)
+    return c, m, batch
+
+
+def test_ppo_penalty_ascends_the_unscaled_penalised_advantage():
+    c, m, batch = _ppo_penalty_step()
+    ref = models_for(c)
+    adv_r, adv_c = normalize_advantages(batch)
+    PPOPolicyStep(ref.actor, c).step(batch, adv_r - 5.0 * adv_c,  # no 1/(1+ν) rescale
+                                     torch.Generator().manual_seed(3))
+    assert same(params(m.actor), params(ref.actor))
+    scaled = models_for(c)
+    PPOPolicyStep(scaled.actor, c).step(batch, (adv_r - 5.0 * adv_c) / 6.0,
+                                        torch.Generator().manual_seed(3))
+    assert not same(params(m.actor), params(scaled.actor))
+
+
+def test_ppo_penalty_entropy_bonus_takes_effect():
+    _, plain, batch = _ppo_penalty_step(pi_lr=1e-2, target_kl=None)
+    _, bonus, _ = _ppo_penalty_step(pi_lr=1e-2, target_kl=None, entropy_coef=0.5)
+    with torch.no_grad():
+        entropy = [float(m.actor.distribution(batch.obs).entropy().mean())
+                   for m in (plain, bonus)]
+    assert entropy[1] > entropy[0] + 0.01, entropy
+
+
+def test_max_grad_norm_clips_the_step_every_optimiser_takes():
+    from safex.algorithms.base import clip_and_step
+
+    weight = torch.nn.Parameter(torch.zeros(4))
+    weight.grad = torch.tensor([3.0, 4.0, 0.0, 0.0])  # norm 5
+    clip_and_step(torch.optim.SGD([weight], lr=1.0), [weight], 0.5)
+    torch.testing.assert_close(weight.detach(), torch.tensor([-0.3, -0.4, 0.0, 0.0]))
+    c, clipped, _ = _ppo_penalty_step(max_grad_norm=1e-6, pi_lr=1e-2)
+    _, free, _ = _ppo_penalty_step(pi_lr=1e-2)
+    assert not same(params(clipped.actor), params(free.actor))
 
 
 @pytest.mark.parametrize("key", ["ppo_lagrangian", "pid_lagrangian", "trpo_lagrangian", "cpo"])

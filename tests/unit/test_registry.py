@@ -121,4 +121,7 @@ def test_configs_are_frozen():
 def test_every_field_documented():
     for key in BUILTINS:
         for name, info in config_class(key).model_fields.items():
-            assert info.description and len(info.description) > 10, (key, name)
+            text = (info.description or "").strip()
+            # A sentence that says what and why, not a label: `safex explain` prints it.
+            assert len(text.split()) >= 6 and text.endswith((".", ")")), (key, name, text)
+            assert text.lower().rstrip(".") != name.replace("_", " "), (key, name)
