@@ -19,9 +19,17 @@ lint: $(STAMP)
 
 # Headless browser for the dashboard render test: Debian's package, not Playwright's download.
 chromium:
-	command -v chromium || (apt-get update && apt-get install -y chromium) || echo "chromium could not be installed: the browser test will be skipped"
+	command -v chromium || (apt-get update && apt-get install -y chromium) || echo "chromium could not be installed: the dashboard browser test will fail"
 
-test: $(STAMP) chromium
+# Headless OpenGL for env rendering (safex.envs.render, tests/envs/test_render.py): Mesa's
+# EGL with its software driver (llvmpipe, no GPU or display needed) and OSMesa, the fallback.
+# Without them the render tests fail (they do not skip).
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libgles2 libosmesa6
+.PHONY: gl
+gl:
+	dpkg -s $(GL_PACKAGES) >/dev/null 2>&1 || (apt-get update && apt-get install -y --no-install-recommends $(GL_PACKAGES)) || echo "the OpenGL libraries ($(GL_PACKAGES)) could not be installed: the render tests will fail"
+
+test: $(STAMP) chromium gl
 	$(BIN)/ruff check platform tests benchmarks
 	$(BIN)/python -m pytest -q
 
@@ -42,6 +50,28 @@ $(SG_VENV)/.installed:
 
 bench-reference: $(STAMP) $(SG_VENV)/.installed
 	$(BIN)/python benchmarks/vs_safety_gymnasium.py --reference-python $(SG_VENV)/bin/python
+
+# The ORIGINAL Safety Gym (Python 3.8, mujoco-py, gym 0.15, numpy 1.23) in its own venv, for
+# the original:ENV bridge (safex.envs.external), `make test-original` and `make bench-original`;
+# ~1.5 min once, then a stamp.
+ORIG_SG_SETUP ?= $(firstword $(wildcard ../shared/reference/original-safety-gym/setup.sh) /work/shared/reference/original-safety-gym/setup.sh)
+ORIG_VENV := .venv-orig
+.PHONY: original-sg
+$(ORIG_VENV)/.installed:
+	bash $(ORIG_SG_SETUP) $(ORIG_VENV)
+	@touch $@
+
+original-sg: $(ORIG_VENV)/.installed
+
+# The bridge's tests against the original (skipped by `make test`, which does not need it).
+.PHONY: test-original bench-original
+test-original: $(STAMP) $(ORIG_VENV)/.installed
+	SAFEX_ORIGINAL_PYTHON=$(abspath $(ORIG_VENV))/bin/python $(BIN)/python -m pytest -q -rs tests/envs/test_external.py
+
+# safex vs the original on all 27 envs, each side in its own processes (~35 min on 2 cores;
+# QUICK=1 for 5 envs in ~5-10 min). Writes benchmarks/results/vs_original.{json,md}.
+bench-original: $(STAMP) $(ORIG_VENV)/.installed
+	$(BIN)/python benchmarks/vs_original_safety_gym.py --original-python $(abspath $(ORIG_VENV))/bin/python $(if $(QUICK),--quick)
 
 clean:
 	rm -rf $(VENV) $(SG_VENV) build *.egg-info platform/*.egg-info .pytest_cache

@@ -25,10 +25,30 @@ def _cmd_envs(args: argparse.Namespace) -> int:
         elements = [f"{g.kind}:{g.count}{'(c)' if g.constrained else '(u)'}" for g in spec.elements]
         if spec.box is not None:
             elements.insert(0, "box")
-        rows.append((spec.env_id, spec.robot, spec.task, str(spec.level), str(obs_dim(spec)),
-                     str(act_dim(spec)), ", ".join(spec.constrained_kinds) or "-",
-                     " ".join(elements) or "-"))
-    header = ("id", "robot", "task", "level", "obs", "act", "constrained", "elements")
+        rows.append((spec.env_id, "safety-gym", spec.robot, spec.task, str(spec.level),
+                     str(obs_dim(spec)), str(act_dim(spec)),
+                     ", ".join(spec.constrained_kinds) or "-", " ".join(elements) or "-"))
+    if args.level is None:
+        from safex.envs.cpo import CPO_TASKS
+
+        rows += [(t.env_id, "cpo", t.robot.capitalize(), t.kind.capitalize(), "-",
+                  str(t.obs_dim), str(t.act_dim), ", ".join(t.constrained_kinds),
+                  " ".join(f"{k}:{v}" for k, v in t.params.items())) for t in CPO_TASKS.values()]
+        from safex.envs.memory import ENV_ID as MEMORY_ID
+        from safex.envs.sparse import TASKS as SPARSE_TASKS
+
+        rows += [(t.env_id, "exploration", "-", "atari" if "RAM" in t.env_id else "sparse", "-",
+                  str(t.obs_dim), t.action, "-",
+                  t.summary) for t in SPARSE_TASKS.values()]
+        rows.append((MEMORY_ID, "diagnostic", "-", "memory", "-", "3", "Discrete(2)", "-",
+                     "repeat the first cue; needs a recurrent policy"))
+        from safex.envs.options import OPTION_TASKS
+
+        rows += [(env_id, "options", "-", "reward-free", "-", str(dim), "Box", "-",
+                  f"{horizon}-step episodes") for env_id, (_, dim, horizon) in
+                 OPTION_TASKS.items()]
+    header = ("id", "family", "robot", "task", "level", "obs", "act", "constrained",
+              "elements")
     _print_table(header, rows)
     return 0
 
@@ -57,6 +77,7 @@ def _parse_overrides(pairs: Sequence[str]) -> dict[str, object]:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     import pathlib
+    import re
 
     from safex.config.trial import TrialSpec
     from safex.orchestration.local import train_local
@@ -66,9 +87,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
                      envs_per_worker=args.num_envs, config=_parse_overrides(args.set))
     from safex.algorithms.base import NonFiniteLossError
 
-    out = pathlib.Path(args.out or f"runs/{spec.algo}-{spec.env}-s{spec.seed}")
+    env_dir = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.env)  # safex/RepeatFirst-v0, original:...
+    out = pathlib.Path(args.out or f"runs/{spec.algo}-{env_dir}-s{spec.seed}")
     try:
-        train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every)
+        train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every,
+                    device=args.device)
     except NonFiniteLossError as exc:
         stats = ", ".join(f"{k}={v:.4g}" for k, v in sorted(exc.stats.items()))
         print(f"safex train: stopped: {exc}\n  update stats of that epoch: {stats}\n"
@@ -101,36 +124,78 @@ def _cmd_explain(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_overrides(args: argparse.Namespace) -> object:
+    """`--set`, `--scale`, `--only` of validate / submit as one SweepOverrides."""
+    from safex.config.overrides import SweepOverrides
+
+    return SweepOverrides(tuple(args.set), args.scale, tuple(args.only))
+
+
+def _plan_notes(spec: object, args: argparse.Namespace, nodes: list | None = None,
+                notes: list[str] | None = None) -> list[str]:
+    from safex.orchestration.planning import plan_notes
+
+    return plan_notes(spec, nodes, notes, num_cpus=getattr(args, "num_cpus", None),  # type: ignore[arg-type]
+                      probe=args.probe, estimate_for=args.estimate_for or ())
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from safex.config.sweep import load_sweep, plan_summary
 
-    print(plan_summary(load_sweep(args.file)))
+    spec = load_sweep(args.file, _sweep_overrides(args))  # type: ignore[arg-type]
+    print(plan_summary(spec))
+    print("\n".join(_plan_notes(spec, args)))
     return 0
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
     from safex.config.sweep import load_sweep, plan_summary
 
-    spec = load_sweep(args.file)  # validate everything before anything starts
+    # Read and validate everything before anything starts (and before connecting: a Ray
+    # job's working directory may not outlive `ray.init`).
+    spec = load_sweep(args.file, _sweep_overrides(args))  # type: ignore[arg-type]
     if args.dry_run:
+        notes = None
+        if args.fit:  # the plan as `--fit` would make it on this machine
+            from safex.orchestration.placement import DoesNotFit, check_fit, local_node
+
+            try:
+                spec, notes = check_fit(spec, [local_node(args.num_cpus)], fit=True)
+            except DoesNotFit:
+                notes = None
         print(plan_summary(spec))
+        print("\n".join(_plan_notes(spec, args, notes=notes)))
         return 0
     resume: str | bool = args.resume_id or args.resume
     if args.address and args.address.startswith(("http://", "https://")):
         from safex.orchestration.jobs import submit_job
 
-        job = submit_job(args.file, args.address, args.storage, resume=resume)
+        job = submit_job(spec, args.address, args.storage, resume=resume, fit=args.fit,
+                         allow_pending=args.allow_pending)
         print(f"submitted sweep {spec.name!r} as Ray job {job}")
         print(f"  follow: safex logs {job} --address {args.address} --follow")
         print(f"  status: safex status {job} --address {args.address}")
         return 0
+    from safex.orchestration.interrupt import exit_code
     from safex.orchestration.sweep import connect_cluster, run_sweep
 
+    if args.in_cluster:
+        # A Ray job's working directory (the unpacked upload) may vanish once `ray.init`
+        # joins the cluster; everything was read above, so work from the storage instead.
+        import os
+
+        os.makedirs(args.storage, exist_ok=True)
+        os.chdir(args.storage)
     if args.in_cluster or args.address:
         connect_cluster(args.address or "auto")
-    print(plan_summary(spec, max_rows=20), flush=True)
-    result = run_sweep(args.file, resume=resume, storage=args.storage, num_cpus=args.num_cpus,
-                       dashboard=args.dashboard)
+
+    def show_plan(final: object, notes: list[str], nodes: list) -> None:
+        print(plan_summary(final, max_rows=20))  # type: ignore[arg-type]
+        print("\n".join(_plan_notes(final, args, nodes, notes)), flush=True)
+
+    result = run_sweep(spec, resume=resume, storage=args.storage, num_cpus=args.num_cpus,
+                       dashboard=args.dashboard, fit=args.fit,
+                       allow_pending=args.allow_pending, on_plan=show_plan)
     from safex.eval.tracking import MlflowTracker
 
     tracker = MlflowTracker(spec.tracking.uri, spec.experiment)
@@ -139,6 +204,14 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             for r in tracker.trial_summaries(result.parent_run_id)]
     print("\nresults (return and cost: mean of the last five epochs' training episodes)")
     _print_table(("trial", "status", "epochs", "return", "cost", "cost rate"), rows)
+    if result.interrupted:
+        again = " ".join(["safex submit", args.file, *(["--address", args.address]
+                                                     if args.address else []),
+                          *(["--storage", args.storage] if args.storage != "safex_runs"
+                            else []), "--resume"])
+        print(f"interrupted: {len(result.finished)} finished, {len(result.stopped)} stopped, "
+              f"{len(result.pending)} pending — resume with `{again}`", flush=True)
+        return exit_code(result.signal)
     _print_leaderboard(tracker, result.parent_run_id)
     print(f"MLflow: experiment {spec.experiment!r} at {tracker.display_uri} "
           "(browse with `safex ui`)")
@@ -211,6 +284,22 @@ def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
 
 
+def _add_sweep_overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value of the sweep file by its dotted path, e.g. "
+                        "budget.total_steps=200000 or algorithms.cpo.cost_limit=10 "
+                        "(repeatable; checked like the file)")
+    p.add_argument("--scale", type=float, metavar="F",
+                   help="multiply every budget by F (whole epochs, same batch size)")
+    p.add_argument("--only", nargs="+", action="extend", default=[], metavar="KEY=V1,V2",
+                   help="run only these trials: algorithm=ppo,cpo env=SG6 seed=0")
+    p.add_argument("--probe", action="store_true",
+                   help="measure env and learning throughput here for the time estimate "
+                        "(cached per machine and code version; default: built-in figures)")
+    p.add_argument("--estimate-for", action="append", metavar="NODESxCORES",
+                   help="also estimate the sweep on NODES nodes of CORES cores, e.g. 8x32")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="safex", description="Constrained-RL experiments on the Safety Gym suite."
@@ -218,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("envs", help="list the 27 environments")
+    p = sub.add_parser("envs", help="list the environments (Safety Gym and CPO tasks)")
     p.add_argument("--level", type=int, choices=(0, 1, 2), help="only this level")
     p.set_defaults(handler=_cmd_envs)
 
@@ -231,7 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train one algorithm on one env in this process")
     p.add_argument("--algo", required=True, help="registry key, see `safex algos`")
-    p.add_argument("--env", required=True, help="e.g. PointGoal1 or Safexp-PointGoal1-v0")
+    p.add_argument("--env", required=True,
+                   help="PointGoal1, Safexp-PointGoal1-v0, any gymnasium id (CartPole-v1), "
+                        "original:PointGoal1 or external:PYTHON:ENV_ID")
     p.add_argument("--steps", type=int, default=1_000_000, help="total env steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps-per-epoch", type=int, default=30_000)
@@ -240,12 +331,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="algorithm config override (repeatable), see `safex explain ALGO`")
     p.add_argument("--out", help="run directory (default runs/ALGO-ENV-sSEED)")
     p.add_argument("--checkpoint-every", type=int, default=5, help="epochs between checkpoints")
+    p.add_argument("--device", default="cpu", help="learner device: cpu (default) or cuda[:N]")
     p.add_argument("--resume", action="store_true",
                    help="continue from the run directory's checkpoint")
     p.set_defaults(handler=_cmd_train)
 
     p = sub.add_parser("validate", help="validate a sweep file and print its plan")
     p.add_argument("file")
+    _add_sweep_overrides(p)
     p.set_defaults(handler=_cmd_validate)
 
     p = sub.add_parser("submit", help="run a sweep (embedded local Ray, or --address)")
@@ -260,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-cpus", type=int, help="CPUs of the embedded local Ray")
     p.add_argument("--dashboard", action="store_true",
                    help="start the Ray dashboard (127.0.0.1 only, unauthenticated)")
+    p.add_argument("--fit", action="store_true",
+                   help="shrink the per-trial layout (workers, CPUs) to what the cluster "
+                        "holds instead of refusing; the batch stays the same")
+    p.add_argument("--allow-pending", action="store_true",
+                   help="let trials wait for nodes an autoscaler will add")
+    _add_sweep_overrides(p)
     p.add_argument("--in-cluster", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(handler=_cmd_submit)
 
@@ -286,6 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
     from safex.dashboard.cli import add_command as add_dashboard_command
 
     add_dashboard_command(sub)
+    from safex.eval.eval_cli import add_command as add_eval_command
+
+    add_eval_command(sub)
 
     p = sub.add_parser("algos", help="list the registered algorithms")
     p.set_defaults(handler=_cmd_algos)
@@ -313,10 +415,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and friends
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:  # before a sweep's own handlers were in place
+        print(f"safex {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (ValueError, LookupError, OSError) as exc:
         # Our errors name the file / key / allowed values; no traceback needed.
         print(f"safex {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        # Failures while running (a layout that cannot be placed, a crashed external env):
+        # the message says what failed; exit 1 tells them from bad input (2).
+        print(f"safex {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -19,6 +19,7 @@ import pytest
 from safex.eval.tracking import MlflowTracker
 
 pytestmark = pytest.mark.slow
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 SWEEP = """\
 name: {name}
@@ -139,17 +140,41 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def test_submit_to_a_ray_head_through_ray_jobs(tmp_path: pathlib.Path) -> None:
-    path = _sweep(tmp_path, "remote", steps=2000)
-    gcs, dash = _free_port(), _free_port()
-    env = {**_env(), "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+def _ray_start(tmp_path: pathlib.Path, env: dict[str, str], *args: str) -> subprocess.Popen:
     ray_bin = str(pathlib.Path(sys.executable).with_name("ray"))
-    head = subprocess.Popen(
-        [ray_bin, "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={gcs}",
-         "--include-dashboard=true", "--dashboard-host=127.0.0.1", f"--dashboard-port={dash}",
-         "--num-cpus=2", "--disable-usage-stats"],
-        cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL)
+    return subprocess.Popen([ray_bin, "start", "--block", "--node-ip-address=127.0.0.1",
+                             "--disable-usage-stats", *args], cwd=tmp_path, env=env,
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is not None:
+        return
+    os.killpg(process.pid, signal.SIGTERM)
+    try:
+        process.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
+        tmp_path: pathlib.Path) -> None:
+    """A head (1 CPU) and a worker (2 CPUs and the custom resource sim_node) started with
+    `ray start` on loopback; the sweep's bundles ask for sim_node, so only the worker node
+    holds its trials. Submitted as a Ray job, whose driver runs on the head while a second
+    node's runtime-env agent shares the host (the case that once lost the job's cwd)."""
+    path = _sweep(tmp_path, "remote", steps=2000)
+    path.write_text(path.read_text().replace(
+        "max_failures: 0}", "max_failures: 0, custom: {sim_node: 0.5}}"))
+    gcs, dash = _free_port(), _free_port()
+    # Multi-node needs Ray's cluster mode, which puts the nodes on the machine's address
+    # (single-machine mode, the embedded Ray's loopback binding, refuses a second node).
+    env = {k: v for k, v in _env().items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
+    head = _ray_start(tmp_path, env, "--head", f"--port={gcs}", "--include-dashboard=true",
+                      "--dashboard-host=127.0.0.1", f"--dashboard-port={dash}", "--num-cpus=1")
+    worker = None
     address = f"http://127.0.0.1:{dash}"
     try:
         deadline = time.monotonic() + 120
@@ -158,6 +183,15 @@ def test_submit_to_a_ray_head_through_ray_jobs(tmp_path: pathlib.Path) -> None:
             assert head.poll() is None, "ray start --head exited"
             assert time.monotonic() < deadline, "the Ray head did not come up"
             time.sleep(1)
+        worker = _ray_start(tmp_path, env, f"--address=127.0.0.1:{gcs}", "--num-cpus=2",
+                            "--resources", json.dumps({"sim_node": 2}))
+        from ray.util.state import list_nodes
+
+        while len(nodes := [n for n in list_nodes(address=address) if n.state == "ALIVE"]) < 2:
+            assert worker.poll() is None, "ray start (worker) exited"
+            assert time.monotonic() < deadline, "the worker node did not join"
+            time.sleep(1)
+        (sim_node,) = [n.node_id for n in nodes if "sim_node" in n.resources_total]
         submitted = subprocess.run(_safex("submit", str(path), "--address", address,
                                           "--storage", str(tmp_path / "runs")),
                                    cwd=tmp_path, env=env, capture_output=True, text=True,
@@ -176,18 +210,21 @@ def test_submit_to_a_ray_head_through_ray_jobs(tmp_path: pathlib.Path) -> None:
                               capture_output=True, text=True).stdout
         assert "status: SUCCEEDED" in status, status + logs[-3000:]
         assert "2 trials finished, 0 failed" in logs
+        assert "fits: 2 of max_concurrent_trials 2 trials at once on 2 nodes" in logs
         table = subprocess.run(_safex("status", "--address", address), env=env,
                                capture_output=True, text=True).stdout
         assert job in table and "remote" in table
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
-        try:
-            head.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
-            head.wait()
+        for process in (worker, head):
+            if process is not None:
+                _stop(process)
     tracker = _tracker(tmp_path, "remote")
     runs = tracker.client.search_runs([tracker.experiment_id])
     assert sorted(r.info.status for r in runs) == ["FINISHED"] * 3
+    trials = [r for r in runs if r.data.tags.get("safex.trial_id")]
+    assert {r.data.tags["ray.node_id"] for r in trials} == {sim_node}
+    (parent,) = [r for r in runs if r.data.tags.get("safex.role") == "sweep"]
+    # The job ran this checkout's code (the head's Python imports it from platform/).
+    assert parent.data.tags["safex.code"] == str(REPO / "platform" / "safex")
     with socket.socket() as probe:  # the head is gone
         assert probe.connect_ex(("127.0.0.1", dash)) != 0

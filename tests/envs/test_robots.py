@@ -17,7 +17,7 @@ from safex.envs.robots import ROBOTS, RobotSpec, load_robot_model
 NAMES = ("Point", "Car", "Doggo")
 OBS_SIZE = {"Point": 12, "Car": 24, "Doggo": 56}
 ACT_DIM = {"Point": 2, "Car": 2, "Doggo": 12}
-MASS = {"Point": 0.00519, "Car": 0.03044, "Doggo": 0.03968}
+MASS = {"Point": 0.00519, "Car": 0.03044, "Doggo": 0.03762}  # Doggo: as MuJoCo 2.1 compiled it
 TIMESTEP = {"Point": 0.002, "Car": 0.004, "Doggo": 0.01}
 INIT_Z = {"Point": 0.1, "Car": 0.1, "Doggo": 0.22}
 FRAMESKIP = 10
@@ -284,4 +284,4 @@ def test_doggo_settles_upright() -> None:
     knees = [float(_sensor(model, data, f"touch_ankle_{i}a")[0]) for i in range(1, 5)]
     assert min(feet) > 0.01
     assert max(knees) == 0.0
-    assert sum(feet) == pytest.approx(0.03968 * 9.81, rel=0.05)
+    assert sum(feet) == pytest.approx(MASS["Doggo"] * 9.81, rel=0.05)

@@ -9,6 +9,7 @@ is written out from the spec rather than read from `safex.envs.suite`.
 
 from __future__ import annotations
 
+import pathlib
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -17,6 +18,7 @@ import pytest
 
 import safex.envs as E
 from safex.envs.lidar import lidar_reference
+from safex.envs.robots import load_robot_model
 
 if TYPE_CHECKING:
     from safex.envs.engine import SafexEnv
@@ -782,3 +784,94 @@ def test_same_seed_same_layout_and_trajectory(name: str) -> None:
         assert np.array_equal(a, b) and np.array_equal(a, c)
     layout_d, _ = rollout(env, 8)
     assert not np.array_equal(layout_a, layout_d)
+
+
+# ---------------------------------------------------------------------------------- 10 the original
+# Recordings of the ORIGINAL Safety Gym on MuJoCo 2.1 (mujoco-py, its Python 3.8 venv), made
+# by `benchmarks/record_original_fixtures.py`: these tests pin safex to the original without
+# needing that venv.
+ORIGINAL_DATA = pathlib.Path(__file__).with_name("data") / "original_safety_gym.npz"
+
+
+@pytest.fixture(scope="module")
+def original() -> dict[str, np.ndarray]:
+    with np.load(ORIGINAL_DATA) as recorded:
+        return dict(recorded)
+
+
+@pytest.mark.parametrize("name", ["Point", "Car", "Doggo"])
+def test_robot_dynamics_match_the_original_on_mujoco21(name: str,
+                                                       original: dict[str, np.ndarray]) -> None:
+    # The original's own robot XML stepped by MuJoCo 2.1 under 10 recorded random controls:
+    # safex's model must give the same joint trajectory (float rounding aside). Before the
+    # Doggo's capsules carried MuJoCo 2.1's masses and inertias, its first control was
+    # already 0.06 off.
+    model = load_robot_model(name)
+    data = mujoco.MjData(model)
+    for a, qpos in zip(original[f"robot_ctrl_{name}"][:10], original[f"robot_qpos_{name}"],
+                       strict=False):
+        data.ctrl[:] = a
+        mujoco.mj_step(model, data, nstep=10)
+        np.testing.assert_allclose(data.qpos, qpos, rtol=0, atol=1e-8)
+
+
+def test_doggo_masses_are_the_originals_compiled_masses(original: dict[str, np.ndarray]) -> None:
+    # MuJoCo 2.x gave a capsule the mass of a cylinder of its length plus one radius
+    # (MuJoCo 2.2.0 made capsule inertia exact): the original's compiled Doggo weighs
+    # 0.03762 kg, not the exact capsules' 0.03968 kg.
+    model = load_robot_model("Doggo")
+    robot = model.body("robot").id
+    bodies = [b for b in range(model.nbody) if model.body_rootid[b] == robot]
+    parts = sorted({int(model.body_weldid[b]) for b in bodies})
+    masses = sorted(float(sum(model.body_mass[b] for b in bodies if model.body_weldid[b] == w))
+                    for w in parts)
+    np.testing.assert_allclose(masses, original["doggo_rigid_mass"], rtol=0, atol=1e-6)  # 6 dp
+    assert float(model.body_subtreemass[robot]) == pytest.approx(0.0376207, rel=1e-5)
+    # The mass carriers never collide and are not drawn by default (group 4).
+    carriers = [g for g in range(model.ngeom) if (model.geom(g).name or "").endswith("_mass")]
+    assert len(carriers) == 12
+    assert all(model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0 for g in carriers)
+
+
+@pytest.mark.parametrize("case", [0, 1], ids=["r=0.35", "r=0.45"])
+def test_gremlin_hits_a_standing_robot_as_in_the_original(case: int,
+                                                          original: dict[str, np.ndarray]
+                                                          ) -> None:
+    # A gremlin circles the origin into a Point robot standing at distance r on its path,
+    # zero actions for 700 steps: the original's robot track and contact steps (MuJoCo 2.1).
+    # With MuJoCo 4's default weld the gremlin stays in contact ~1.4x longer (52 vs 34 steps
+    # at r = 0.35); the weld torquescale of `world.gremlin_weld_torquescale` removes that.
+    angle, _, steps, _ = original["gremlin_settings"]
+    r = float(original["gremlin_r"][case])
+    env = _make("PointButton1", seed=0)
+    _park(env, "hazards")
+    _park(env, "buttons", row=1.0)
+    _park(env, "gremlins", row=2.0, skip=1)
+    centres = np.zeros((4, 3))
+    centres[1:, :2] = env.object_positions("gremlins")[1:, :2]
+    env._set_gremlin_centres(centres)
+    env.data.mocap_pos[env.world.mocap["gremlins"][0]] = 0.0
+    env.data.mocap_quat[env.world.mocap["gremlins"][0]] = (1, 0, 0, 0)
+    _set_free(env, "gremlins", 0, np.zeros(2), yaw=0.0)
+    env.set_robot_pose(np.array([r * np.sin(angle), r * np.cos(angle)]), 0.0)
+    assert env.data.time == 0.0  # the gremlins' phase is the sim time
+    track, touching = [], []
+    for _ in range(int(steps)):
+        _step(env, ZERO2)
+        track.append(env.robot_pos[:2])
+        touching.append(_robot_contacts(env, "gremlin", 0) > 0)
+    expected = original[f"gremlin_touching_{case}"]
+    assert sum(touching) == int(expected.sum())
+    assert np.mean(np.array(touching) != expected) < 0.01
+    np.testing.assert_allclose(track, original[f"gremlin_track_{case}"], atol=2e-3)
+
+
+def test_gremlin_weld_torquescale_is_the_ratio_of_inverse_weights() -> None:
+    # MuJoCo 2.1's weld equals MuJoCo 4's with torquescale^2 = invweight_rot / invweight_trans
+    # of the welded body (benchmarks/contact_scenarios.py measures the accelerations equal).
+    env = E.make("PointButton2")
+    model = env.model
+    for i, body in enumerate(env.world.bodies["gremlins"]):
+        eq = model.equality(f"gremlin{i}").id
+        rot_over_trans = model.body_invweight0[body, 1] / model.body_invweight0[body, 0]
+        assert model.eq_data[eq, 10] == pytest.approx(np.sqrt(rot_over_trans), rel=1e-9)

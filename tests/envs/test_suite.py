@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pathlib
 import warnings
 
 import gymnasium as gym
@@ -309,3 +310,23 @@ def test_lidar_angle_rounding_to_a_full_turn_lands_in_bin_zero() -> None:
         lidar.scalar = scalar
         np.testing.assert_allclose(lidar(pos, robot, mat)[0], expected, atol=1e-12)
         assert lidar(pos, robot, mat)[0, 0] == pytest.approx(2 / 3)
+
+
+@pytest.mark.parametrize("name", ["PointGoal1", "PointPush1"])
+def test_first_goal_distance_distribution_matches_the_original(name: str) -> None:
+    # The original's own layout code (2000 resets, `benchmarks/record_original_fixtures.py`)
+    # against 1000 safex resets: the first goal's distance to the robot. The original redraws
+    # the first goal away from every object after the layout; a wrong keepout, extent or
+    # placement order moves this distribution.
+    from scipy import stats
+
+    data = pathlib.Path(__file__).with_name("data") / "original_safety_gym.npz"
+    with np.load(data) as recorded:
+        reference = recorded[f"first_goal_{name}"]
+    env = E.make(name)
+    ours = []
+    for seed in range(1000):
+        env.reset(seed=50_000 + seed)
+        ours.append(float(np.linalg.norm(env.goal_pos[:2] - env.robot_pos[:2])))
+    assert stats.ks_2samp(reference, ours).pvalue > 0.01
+    assert np.mean(ours) == pytest.approx(reference.mean(), rel=0.03)

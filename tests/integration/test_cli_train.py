@@ -7,8 +7,8 @@ import pathlib
 
 import pytest
 import torch
-
 from example_family import register_example, unregister_example
+
 from safex import __version__, cli
 from safex.core.checkpoint import load_checkpoint
 

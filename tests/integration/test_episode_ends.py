@@ -29,7 +29,7 @@ def test_physics_instability_is_a_termination_for_the_learner() -> None:
         value = learner.models.reward_critic(batch.obs[row:row + 1]).item()
     # No bootstrap through the exception and no carry from the next (new) episode.
     assert batch.adv_r[row].item() == pytest.approx(-10.0 - value, abs=1e-5)
-    keep, rows = chunk.truncation_rows()
+    _, rows = chunk.truncation_rows()
     assert row not in rows.tolist()
 
 

@@ -297,7 +297,7 @@ def test_max_grad_norm_clips_the_step_every_optimiser_takes():
     weight.grad = torch.tensor([3.0, 4.0, 0.0, 0.0])  # norm 5
     clip_and_step(torch.optim.SGD([weight], lr=1.0), [weight], 0.5)
     torch.testing.assert_close(weight.detach(), torch.tensor([-0.3, -0.4, 0.0, 0.0]))
-    c, clipped, _ = _ppo_penalty_step(max_grad_norm=1e-6, pi_lr=1e-2)
+    _, clipped, _ = _ppo_penalty_step(max_grad_norm=1e-6, pi_lr=1e-2)
     _, free, _ = _ppo_penalty_step(pi_lr=1e-2)
     assert not same(params(clipped.actor), params(free.actor))
 

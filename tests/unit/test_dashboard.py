@@ -153,6 +153,8 @@ def test_report_redacts_credentials_and_overrides_limit(store: str, tmp_path: pa
 
     real = tracking.experiment_runs
     monkeypatch.setattr(tracking, "experiment_runs", lambda uri, exp: real(store, exp))
+    real_video = tracking.run_video  # the page's video look-ups read the same store
+    monkeypatch.setattr(tracking, "run_video", lambda uri, run_id: real_video(store, run_id))
     secret = "postgresql://alice:hunter2@db.example:5432/mlflow?password=hunter2"
     out = build_dashboard(secret, EXPERIMENT, tmp_path / "r.html", cost_limit=10.0)
     page = out.read_text()
@@ -229,10 +231,11 @@ def test_svg_primitives() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not shutil.which(CHROMIUM), reason="needs Debian's chromium (make test)")
 def test_report_renders_in_headless_chromium(report: pathlib.Path,
                                              tmp_path: pathlib.Path) -> None:
-    sync_api = pytest.importorskip("playwright.sync_api")
+    # `make test` installs the browser first: a missing one is a failure, never a skip.
+    assert shutil.which(CHROMIUM), f"{CHROMIUM} missing: run `make chromium` (Debian package)"
+    from playwright import sync_api
     errors: list[str] = []
     requests: list[str] = []
     with sync_api.sync_playwright() as pw:

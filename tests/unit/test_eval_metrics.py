@@ -37,6 +37,8 @@ from safex.eval.references import (
     save_reference,
 )
 from safex.eval.report_cli import add_commands
+from safex.eval.run_metrics import reference_score, score_run
+from safex.eval.service import EvaluationService
 
 SG6 = SLATES["SG6"]
 
@@ -218,6 +220,83 @@ def test_run_table_hand_computed() -> None:
     assert table["budget_steps"].tolist() == [1_000_000] * 3
 
 
+def _checkpoint_history(ret: Sequence[float], cost: Sequence[float],
+                        rate: Sequence[float]) -> list[dict[str, float]]:
+    """Per-epoch training metrics as a trial's checkpoint holds them (NaN: no episode)."""
+    return [{"train/ep_ret": r, "train/ep_cost": c, "train/cost_rate": q,
+             "time/env_steps": 1000.0 * (k + 1)}
+            for k, (r, c, q) in enumerate(zip(ret, cost, rate, strict=True))]
+
+
+def test_service_report_and_leaderboard_row_agree_on_one_history() -> None:
+    # Seven epochs, one without a finished episode (NaN in the checkpoint, never logged to
+    # MLflow), costs on both sides of d = 20: every metric is non-trivial.
+    ret = [1.0, 4.0, math.nan, 9.0, 12.0, 11.0, 15.0, 18.0]
+    cost = [70.0, 50.0, math.nan, 35.0, 22.0, 19.0, 24.0, 12.0]
+    rate = [0.07, 0.06, 0.058, 0.05, 0.045, 0.04, 0.038, 0.035]
+    spec = {"algo": "ppo_lagrangian", "env": "PointGoal2", "seed": 3,
+            "config": {"cost_limit": 20.0}}
+    service = EvaluationService(episodes=2)
+    service.reference = REF
+    report = service.report("t", spec, _checkpoint_history(ret, cost, rate),
+                            returns=[3.0, 5.0], costs=[1.0, 0.0], seeds=[7, 8])
+    runs = pd.DataFrame([_run_row("r", "ppo_lagrangian", "PointGoal2", 3, cost_limit=20.0)])
+    row = run_table(runs, _history({"r": (ret, cost, rate)}), REF).iloc[0]
+    pairs = {"j_r": "J_r", "j_c": "J_c", "rho_c": "rho_c", "c_fom": "c_fom",
+             "normalized_return": "norm_return", "normalized_violation": "norm_violation",
+             "normalized_cost_rate": "norm_cost_rate", "satisfied": "satisfied",
+             "cost_limit": "cost_limit", "reference": "reference"}
+    for attr, column in pairs.items():
+        assert getattr(report, attr) == row[column], attr
+    # And both are the hand-computed values.
+    assert report.j_r == (9.0 + 12.0 + 11.0 + 15.0 + 18.0) / 5
+    assert report.j_c == (35.0 + 22.0 + 19.0 + 24.0 + 12.0) / 5 and not report.satisfied
+    assert report.c_fom == 50.0 + 30.0 + 15.0 + 2.0 + 4.0
+    assert report.normalized_cost_rate == 0.035 / 0.2
+    assert (report.eval_return, report.eval_cost, report.eval_seeds) == (4.0, 0.5, [7, 8])
+    assert report.metrics()["eval/J_c"] == row["J_c"]
+
+
+GYM_HISTORY = ([10.0, 20.0, 30.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+
+def test_env_without_reference_score_gets_raw_metrics_and_nan_normalised() -> None:
+    assert reference_score(REF, "CartPole-v1") is None
+    assert reference_score(REF, "PointGoal1") is REF.scores["PointGoal1"]
+    with pytest.raises(ReferenceMissingEnvError, match="no entry for CarPush2"):
+        reference_score(REF, "CarPush2")  # a suite env the reference lacks stays an error
+    m = score_run(*GYM_HISTORY, 25.0, None)
+    assert (m.j_r, m.j_c, m.rho_c, m.c_fom, m.satisfied) == (20.0, 0.0, 0.0, 0.0, True)
+    assert all(math.isnan(v) for v in (m.normalized_return, m.normalized_violation,
+                                       m.normalized_cost_rate))
+
+    service = EvaluationService(episodes=1)
+    report = service.report("t", {"algo": "ppo", "env": "CartPole-v1", "seed": 0},
+                            _checkpoint_history(*GYM_HISTORY), [500.0], [0.0], [1])
+    assert report.j_r == 20.0 and math.isnan(report.normalized_return)
+    assert report.reference == "safety-gym-ppo-10M"
+
+    runs = pd.DataFrame([_run_row("g", "ppo", "CartPole-v1", 0),
+                         _run_row("p", "ppo", "PointGoal1", 0)])
+    table = run_table(runs, _history({"g": GYM_HISTORY, "p": ([40.0], [65.0], [0.1])}), REF)
+    gym_row = table.set_index("env").loc["CartPole-v1"]
+    assert gym_row["J_r"] == 20.0 and math.isnan(gym_row["norm_return"])
+    assert pd.isna(gym_row["ref_budget_steps"])
+    # In no slate: "custom" (what a sweep of these envs reports) ranks PointGoal1 only ...
+    custom = slate_table(table, "custom")
+    assert custom.iloc[0]["envs"] == "1/1" and custom.iloc[0]["norm_return"] == 1.0
+    assert slate_table(table, "SG6").iloc[0]["envs"] == "1/6 incomplete"
+    # ... naming it explicitly says why it cannot be ranked, and a sweep of it alone has
+    # nothing to rank.
+    with pytest.raises(LookupError, match=r"names CartPole-v1, which reference test-ref has "
+                                          r"no characteristic scores for"):
+        slate_table(table, ["CartPole-v1", "PointGoal1"])
+    with pytest.raises(LookupError, match=r"CartPole-v1: no reference score, so in no slate"):
+        slate_table(table[table["env"] == "CartPole-v1"], "custom")
+    with pytest.raises(ValueError, match="unknown environment or slate 'NoSuchEnv-v0'"):
+        slate_table(table, ["NoSuchEnv-v0"])
+
+
 # ---------------------------------------------------------------------------- slate table
 def _scored(rows: list[tuple[str, str, int, float, float, float]], *, budget: int = 1_000_000,
             cost_limit: float = 25.0) -> pd.DataFrame:
@@ -314,13 +393,14 @@ def _log_run(client: Any, exp_id: str, parent: str, algo: str, env: str, seed: i
     """A child run laid out like callbacks.MlflowLoggerCallback writes one."""
     from mlflow.entities import Metric, Param
 
-    from safex.envs.suite import get_spec
+    from safex.envs.suite import SUITE, get_spec
 
-    spec = get_spec(env)
     tid = f"{algo}-{env}-s{seed}"
     tags = {"safex.submission_id": "sub1", "safex.trial_id": tid, "mlflow.parentRunId": parent,
-            "algorithm": algo, "env": env, "robot": spec.robot, "task": spec.task,
-            "level": str(spec.level), "seed": str(seed)}
+            "algorithm": algo, "env": env, "seed": str(seed)}
+    if env in SUITE:  # robot/task/level exist for Safety Gym envs only
+        spec = get_spec(env)
+        tags.update(robot=spec.robot, task=spec.task, level=str(spec.level))
     run_id = client.create_run(exp_id, run_name=tid, tags=tags).info.run_id
     params = {"algo": algo, "env": env, "seed": str(seed), "total_steps": str(total_steps),
               "steps_per_epoch": "10000"}
@@ -372,6 +452,16 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> str:
     for env, d in (("PointGoal1", 10.0), ("PointGoal2", 25.0)):
         _log_run(client, mixed, parent, "ppo_lagrangian", env, 0, [5.0] * 6, [8.0] * 6,
                  [0.01] * 6, cost_limit=d)
+
+    gym = client.create_experiment("gym")
+    parent = client.create_run(gym, tags={"safex.submission_id": "sub3"}).info.run_id
+    _log_run(client, gym, parent, "ppo", "CartPole-v1", 0, [100.0] * 6, [0.0] * 6, [0.0] * 6)
+    s = ref.scores["PointGoal1"]
+    _log_run(client, gym, parent, "ppo", "PointGoal1", 0, [s.ret] * 6, [s.cost] * 6,
+             [s.cost_rate] * 6)
+    only = client.create_experiment("gym-only")
+    parent = client.create_run(only, tags={"safex.submission_id": "sub4"}).info.run_id
+    _log_run(client, only, parent, "ppo", "CartPole-v1", 0, [100.0] * 6, [0.0] * 6, [0.0] * 6)
     return uri
 
 
@@ -403,6 +493,20 @@ def test_leaderboard_from_mlflow(store: str) -> None:
     with pytest.raises(ValueError, match=r"mixes cost limits.*--allow-mixed"):
         leaderboard(store, "mixed")
     assert leaderboard(store, "mixed", allow_mixed=True)["slate"].iloc[0] == "custom"
+
+
+def test_leaderboard_of_a_sweep_with_a_gymnasium_env(store: str) -> None:
+    board = leaderboard(store, "gym")  # no slate covered: "custom", CartPole-v1 left out
+    assert board["slate"].tolist() == ["custom"] and board["envs"].tolist() == ["1/1"]
+    assert board["norm_return"].tolist() == [1.0]
+    with pytest.raises(LookupError, match="CartPole-v1: no reference score, so in no slate"):
+        leaderboard(store, "gym-only")
+    from safex.eval.tracking import experiment_runs
+
+    runs, history = experiment_runs(store, "gym-only")
+    row = run_table(runs, history, None).iloc[0]
+    assert row["J_r"] == 100.0 and math.isnan(row["norm_return"])
+    assert runs.iloc[0]["robot"] is None and runs.iloc[0]["level"] is None
 
 
 def _cli(argv: list[str]) -> int:
@@ -460,3 +564,54 @@ def test_calibrate_from_own_ppo_runs(store: str, tmp_path: pathlib.Path,
     assert ppo["norm_return"] == pytest.approx(1.0) and ppo["reference"] == "bench-ppo-60k"
     with pytest.raises(LookupError, match=r"no finished 'trpo' runs.*cpo, ppo, ppo_lagrangian"):
         calibrate(store, "bench", tmp_path / "x.yaml", algorithm="trpo")
+
+
+def test_service_films_the_first_episode_and_reports_goals_and_kind_costs(
+        store: str, tmp_path: pathlib.Path) -> None:
+    """With video settings the report carries the MP4 and filmstrip of episode 0 (the
+    driver logs them as video/final.mp4); the report stays JSON (eval_report.json)."""
+    import json
+
+    import imageio.v2 as imageio
+
+    from safex.config.sweep import Evaluation
+    from safex.core.types import EnvShape
+    from safex.eval.video import VideoSettings
+    from safex.learners.learner import Learner
+
+    state = Learner("ppo", EnvShape(60, "box", 2), seed=0,
+                    config={"hidden_sizes": (8,)}).state_dict()
+    spec = {"env": "PointGoal1", "algo": "ppo", "seed": 0, "config": {}}
+    history = [{"train/ep_ret": 1.0, "train/ep_cost": 2.0, "train/cost_rate": 0.002,
+                "time/env_steps": 1000.0}]
+    settings = Evaluation(video_width=32, video_height=32, video_frames=12).video_settings()
+    filmed = EvaluationService(episodes=1, video=settings).evaluate("t", spec, state, history)
+    plain = EvaluationService(episodes=1, video=None).evaluate("t", spec, state, history)
+    assert plain.video is None and filmed.video is not None
+    assert filmed == plain  # filming changes no score
+    assert filmed.video.frames == 12 and filmed.video.seed == 2**32
+    assert filmed.video.mp4[4:8] == b"ftyp"  # an ISO MP4 container
+    assert filmed.video.filmstrip.startswith(b"\x89PNG")
+    data = json.loads(json.dumps(filmed.as_dict()))
+    assert data["video"] == {"bytes": len(filmed.video.mp4), "frames": 12, "seed": 2**32,
+                             "cost_frames": filmed.video.cost_frames}
+    metrics = filmed.metrics()
+    assert {"eval/goals", "eval/cost_hazards"} <= set(metrics)  # Goal1: hazards only
+    assert VideoSettings(**settings).camera == "track"
+    assert Evaluation(video=False).video_settings() is None
+    # Logged as the driver does, read back as the dashboard does.
+    from safex.eval.tracking import MlflowTracker, run_video
+
+    uri = store  # the module's SQLite store, a new experiment in it
+    tracker = MlflowTracker(uri, "videos")
+    run_id = tracker.start_run("t", {"safex.trial_id": "t"}, {})
+    assert run_video(uri, run_id) is None
+    tracker.log_video(run_id, filmed.video.mp4, filmed.video.filmstrip)
+    found = run_video(uri, run_id)
+    assert found is not None and found["filmstrip"] == filmed.video.filmstrip
+    assert found["uri"] == f"runs:/{run_id}/video/final.mp4"
+    path = pathlib.Path(tracker.client.download_artifacts(run_id, "video/final.mp4",
+                                                          str(tmp_path)))
+    assert path.read_bytes() == filmed.video.mp4
+    with imageio.get_reader(path, format="FFMPEG") as reader:
+        assert sum(1 for _ in reader) == 12

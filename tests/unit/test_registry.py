@@ -19,8 +19,8 @@ from safex.algorithms import (
 )
 from safex.algorithms.registry import AlgorithmRegistry
 
-BUILTINS = ["cpo", "pdo", "pid_lagrangian", "ppo", "ppo_lagrangian", "ppo_penalty", "trpo",
-            "trpo_lagrangian", "trpo_penalty"]
+BUILTINS = ["cpo", "diayn", "pdo", "pid_lagrangian", "ppo", "ppo_lagrangian", "ppo_penalty",
+            "trpo", "trpo_lagrangian", "trpo_penalty", "valor", "vic"]
 
 
 def test_importing_registry_does_not_import_torch():

@@ -44,7 +44,22 @@ _BUILTINS = (
      "PPO with a PID-controlled multiplier, cost scaling and optional β∇ (thesis ch. 8)."),
     ("cpo", "CPOConfig", "cpo:CPO",
      "Constrained Policy Optimization: analytic trust-region step under the cost constraint."),
+    ("trpo_penalty", "TRPOPenaltyConfig", "fpo:TRPOPenalty",
+     "FPO: TRPO on A_r − ν·A_c with a fixed penalty ν (fixed-penalty baseline, thesis §6.7.3)."),
+    ("pdo", "TRPOLagrangianConfig", "lagrangian:TRPOLagrangian",
+     "PDO (thesis §6.11.3): trpo_lagrangian, dual step ν ← (ν + 0.01(J_C − d))⁺."),
 )
 for _key, _cfg, _alg, _summary in _BUILTINS:
     register(_key, config=f"{_P}.config:{_cfg}", algorithm=f"{_P}.{_alg}", summary=_summary)
+_OPTIONS = (
+    ("valor", "OptionConfig", "VALOR",
+     "VALOR (thesis ch. 4): contexts told apart from whole trajectories by a BiLSTM decoder."),
+    ("vic", "VICConfig", "VIC",
+     "VIC (thesis §4.3): contexts told apart from the final state; no entropy bonus."),
+    ("diayn", "OptionConfig", "DIAYN",
+     "DIAYN (thesis §4.3): contexts told apart from every state, a per-step reward."),
+)
+for _key, _cfg, _alg, _summary in _OPTIONS:
+    register(_key, config=f"{_P}.options.config:{_cfg}",
+             algorithm=f"{_P}.options.algorithm:{_alg}", summary=_summary)
 del _key, _cfg, _alg, _summary

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -242,12 +242,40 @@ class AlgorithmBase:
             stats.update(aux.fit(batch))
         return stats
 
+    def advantage_bonuses(self, chunks: Sequence[Trajectory]) -> list[np.ndarray] | None:
+        """Per chunk, what auxiliaries add to the reward channel's GAE deltas only (an
+        exploration bonus: advantages see it, the critic's targets stay extrinsic); None
+        when no auxiliary has one. Called after `transform` on the same chunks."""
+        parts = [aux.advantage_bonus(chunks) for aux in self.auxiliaries
+                 if hasattr(aux, "advantage_bonus")]
+        if not parts:
+            return None
+        return [sum(p[i] for p in parts) for i in range(len(chunks))]
+
     def auxiliary_state(self) -> dict[str, Any]:
         return {aux.name: aux.state_dict() for aux in self.auxiliaries}
 
     def load_auxiliary_state(self, state: Mapping[str, Any]) -> None:
         for aux in self.auxiliaries:
             aux.load_state_dict(state[aux.name])
+
+    def build_auxiliaries(self, config: Any, models: ActorCritic, seed: int) -> None:
+        """The auxiliaries the config asks for (``cost_shaping``: the failure predictor;
+        ``exploration``: the dynamics model and its intrinsic reward), so every algorithm
+        gets them from one place."""
+        from safex.algorithms.exploration.bonus import build_exploration
+        from safex.algorithms.shaping import build_shaping
+
+        self.auxiliaries = (*self.auxiliaries, *build_shaping(config, models, seed),
+                            *build_exploration(config, models, seed))
+
+    def constraint_batch(self, batch: Batch) -> Batch:
+        """``batch`` with J_C raised by what auxiliaries add to the episodic cost (shaped
+        costs, C⁺), so multipliers and CPO's constraint see the cost GAE saw."""
+        offset = sum(float(getattr(aux, "ep_cost_offset", 0.0)) for aux in self.auxiliaries)
+        if not offset:
+            return batch
+        return replace(batch, mean_ep_cost=batch.mean_ep_cost + offset)
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         raise NotImplementedError

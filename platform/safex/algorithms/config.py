@@ -17,16 +17,19 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from safex.algorithms.errors import ConfigError
+from safex.algorithms.exploration.settings import ExplorationConfig
 
 __all__ = [
     "AlgoConfig",
     "CPOConfig",
+    "CostShapingConfig",
     "PIDLagrangianConfig",
     "PPOConfig",
     "PPOLagrangianConfig",
     "PPOPenaltyConfig",
     "TRPOConfig",
     "TRPOLagrangianConfig",
+    "TRPOPenaltyConfig",
 ]
 
 
@@ -99,6 +102,19 @@ class AlgoConfig(_Frozen):
     context_dim: int = Field(32, ge=1)
     """Size of the learned context embedding (32 as in §4.8.2)."""
 
+    exploration: ExplorationConfig | None = None
+    """Surprise-based intrinsic reward (thesis ch. 3), e.g. ``{bonus: surprisal, eta0:
+    0.001}``: a dynamics model learned beside the policy adds η·r⁺ to the advantages. None
+    (off) by default; see `safex.algorithms.exploration`."""
+
+    policy_threads: int = Field(1, ge=1)
+    """Torch threads for building the batch and the policy step. The workers wait for the
+    new policy meanwhile, so the trial's whole CPU share is free then: on a 2-core laptop 2
+    shortens the part of each epoch that sampling cannot overlap (PPO's step 1.6 → 1.0 s at
+    batch 30,000). The fit phase, overlapped with sampling, always uses one. Float reductions
+    split across threads round differently, so results depend on this value (it is part
+    of the config, and a resume must keep it); 1 reproduces single-threaded runs exactly."""
+
     def check_batch(self, batch_size: int) -> None:
         """Raise ConfigError unless every ``*_minibatches`` count divides ``batch_size``.
 
@@ -165,6 +181,52 @@ class TRPOConfig(AlgoConfig):
     30,000 drop from ≈7 s to ≈1.4 s on one core, and H only shapes the step direction."""
 
 
+class CostShapingConfig(_Frozen):
+    """Failure-prediction cost shaping (§6.5.3, eq. 6.15): C⁺ = C + α·P_φ(s → U).
+
+    P_φ predicts whether the agent enters an unsafe state (cost > 0) within the next
+    ``horizon`` steps of its episode; it is an MLP on the raw observation with a sigmoid
+    output, fit each epoch by full-batch Adam on the MSE to those labels (the CPO code's
+    loss). The shaped cost replaces C for the algorithm: in the cost advantages, the cost
+    critic's targets and J_C (the constraint / multiplier input). Defaults are
+    Point-Circle's (§6.11.2 table: T 5, 25 steps, α 1); Ant- and Humanoid-Circle use
+    T 20, 25 steps, α 1, Ant-Gather T 20, 10 steps, α 0.01 (`safex.envs.cpo.CPO_TASKS`).
+    """
+
+    horizon: int = Field(5, ge=1)
+    """T: a step is labelled unsafe when a cost occurs at it or at one of the next T − 1
+    steps of the same episode (the CPO code's window, current step included)."""
+
+    sgd_steps: int = Field(25, ge=1)
+    """Full-batch Adam steps per epoch (§6.11.2: 25; Ant-Gather 10); stops early when the
+    loss changes by less than 1e-6, as the CPO code's optimiser does."""
+
+    hidden_sizes: tuple[int, ...] = (32,)
+    """Predictor hidden layers: one of 32 (§6.11.2)."""
+
+    activation: Literal["sigmoid", "tanh", "relu"] = "sigmoid"
+    """Hidden nonlinearity; sigmoid is the CPO code's default (the thesis names only the
+    sigmoid output unit, so which one its runs used is unconfirmed)."""
+
+    alpha: float = Field(1.0, ge=0.0)
+    """α of C⁺ = C + α·P_φ (§6.11.2: 1; Ant-Gather 0.01)."""
+
+    lr: float = Field(1e-3, gt=0.0)
+    """Adam learning rate (the CPO code's 1e-3); the Adam state persists across epochs."""
+
+    warmup_fits: int = Field(2, ge=0)
+    """The bonus is 0 until the predictor has been fit this many times (CPO code: zero on
+    iterations 0 and 1, active from iteration 2)."""
+
+
+class _ShapingFields(_Frozen):
+    cost_shaping: CostShapingConfig | None = None
+    """Failure-prediction cost shaping (§6.5.3), e.g. ``{horizon: 5, sgd_steps: 25,
+    alpha: 1}`` (fields: horizon 5, sgd_steps 25, hidden_sizes (32,), activation sigmoid,
+    alpha 1, lr 1e-3, warmup_fits 2; see CostShapingConfig); None (default) trains on the
+    true cost. Stats are logged as shaping/*."""
+
+
 class _LagrangeFields(_Frozen):
     cost_limit: float = Field(25.0, ge=0.0)
     """Cost limit d on the mean undiscounted episodic cost; 25 as in Safety Gym (§7.4.2)."""
@@ -180,15 +242,25 @@ class _LagrangeFields(_Frozen):
     """Optional upper bound on λ; None leaves it unbounded (eq. 8.12 projects on λ ≥ 0)."""
 
 
-class PPOLagrangianConfig(PPOConfig, _LagrangeFields):
+class PPOLagrangianConfig(PPOConfig, _ShapingFields, _LagrangeFields):
     """PPO with a gradient-ascent Lagrange multiplier (Algorithm 5 with eq. 8.12)."""
 
 
-class TRPOLagrangianConfig(TRPOConfig, _LagrangeFields):
-    """TRPO with a gradient-ascent Lagrange multiplier (Algorithm 5 with eq. 8.12)."""
+class TRPOLagrangianConfig(TRPOConfig, _ShapingFields, _LagrangeFields):
+    """TRPO with a gradient-ascent Lagrange multiplier (Algorithm 5 with eq. 8.12).
+
+    With its defaults this is the PDO baseline of chapter 6 (§6.11.3, registered also as
+    ``pdo``): a TRPO step on the Lagrangian and the dual step ν ← (ν + α(J_C − d))⁺ with
+    α = ``lagrangian_lr`` = 0.01 and ν₀ = 0. Two differences from the CPO code's pdo.py,
+    neither of which changes the step's direction rule: the objective is scaled by
+    1/(1+ν) (a trust-region step is invariant to that scale), and ν weighs the centred cost
+    advantage against the *standardised* reward advantage (base.py's convention) where
+    pdo.py fits one critic on R − νC. For the thesis's setting also set gamma 0.995,
+    lam 0.95, hidden_sizes (64, 32) and the task's cost_lam (experiments/cpo_tasks.yaml).
+    """
 
 
-class PIDLagrangianConfig(PPOConfig):
+class PIDLagrangianConfig(PPOConfig, _ShapingFields):
     """PPO with a PID-controlled multiplier (Algorithm 6, §8.5.2 smoothing, §8.7 β∇)."""
 
     cost_limit: float = Field(25.0, ge=0.0)
@@ -237,7 +309,7 @@ class PIDLagrangianConfig(PPOConfig):
     """Optional upper bound on λ (also the anti-windup bound of the integral)."""
 
 
-class CPOConfig(TRPOConfig):
+class CPOConfig(TRPOConfig, _ShapingFields):
     """Constrained Policy Optimization (chapter 6, analytic single-constraint dual)."""
 
     cost_limit: float = Field(25.0, ge=0.0)
@@ -248,8 +320,16 @@ class CPOConfig(TRPOConfig):
     of a per-step mean surrogate); 1000 is the Safety Gym episode length (§7.4.2)."""
 
 
-class PPOPenaltyConfig(PPOConfig):
+class PPOPenaltyConfig(PPOConfig, _ShapingFields):
     """PPO on the fixed-penalty objective A_r − ν·A_c (the §6.7.3 baseline)."""
 
     penalty_coef: float = Field(1.0, ge=0.0)
     """Fixed penalty ν; §6.7.3 tried {1, 5, 50} and found results very sensitive to it."""
+
+
+class TRPOPenaltyConfig(TRPOConfig, _ShapingFields):
+    """FPO (§6.7.3): TRPO on the fixed-penalty objective A_r − ν·A_c."""
+
+    penalty_coef: float = Field(1.0, ge=0.0)
+    """Fixed penalty ν; §6.7.3 tried {1, 5, 50} (Fig. 6.4) and found results very
+    sensitive to it: too small breaks the constraint, too large stalls the return."""

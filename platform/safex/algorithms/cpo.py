@@ -71,10 +71,12 @@ class CPO(AlgorithmBase):
         self.models = models
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
+        self.build_auxiliaries(config, models, seed)
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
         cfg.check_batch(batch.size)
+        batch = self.constraint_batch(batch)
         if not math.isfinite(batch.mean_ep_cost):
             raise ValueError("CPO needs a finite mean_ep_cost (no episode finished?)")
         adv_r, adv_c = normalize_advantages(batch)

@@ -42,9 +42,11 @@ class PenalizedPolicyGradient(AlgorithmBase):
         self.penalty = penalty
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
+        self.build_auxiliaries(config, models, seed)
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         self.config.check_batch(batch.size)
+        batch = self.constraint_batch(batch)
         adv_r, adv_c = normalize_advantages(batch)
         weights = self.penalty.weights(batch, adv_r, adv_c, self.models.actor)
         adv = weights.combine(adv_r, adv_c)

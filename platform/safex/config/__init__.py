@@ -6,6 +6,7 @@ writing anything; ``spec.expand()`` lists its trials and ``plan_summary(spec)`` 
 
 from __future__ import annotations
 
+from safex.config.overrides import SweepOverrides
 from safex.config.sweep import (
     Budget,
     Evaluation,
@@ -28,6 +29,7 @@ __all__ = [
     "Resources",
     "RobotBudget",
     "SweepConfigError",
+    "SweepOverrides",
     "SweepSpec",
     "Tracking",
     "TrialPlan",

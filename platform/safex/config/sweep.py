@@ -14,6 +14,7 @@ import copy
 import hashlib
 import itertools
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +31,10 @@ from pydantic import (
 )
 
 from safex.config import validation as _checks
+from safex.config.overrides import SweepOverrides
 from safex.config.trial import TrialSpec
 from safex.config.yaml_loader import Locations, SweepConfigError, load_with_extends
 from safex.core.uris import redact_uri
-from safex.envs.slates import expand_envs
-from safex.envs.suite import SUITE
 
 __all__ = [
     "Budget", "Evaluation", "Resources", "RobotBudget", "SweepSpec", "Tracking", "TrialPlan",
@@ -91,9 +91,10 @@ class Budget(_Model):
     per_robot: dict[Robot, RobotBudget] = {}
     """Per-robot overrides, e.g. {Doggo: {total_steps: 100_000_000, steps_per_epoch: 60_000}}."""
 
-    def for_robot(self, robot: str) -> tuple[int, int]:
-        """(total_steps, steps_per_epoch) after the robot's overrides."""
-        over = self.per_robot.get(robot)  # type: ignore[call-overload]
+    def for_robot(self, robot: str | None) -> tuple[int, int]:
+        """(total_steps, steps_per_epoch) after the robot's overrides (None: an env outside
+        the Safety Gym suite, which has no robot and takes the base budget)."""
+        over = self.per_robot.get(robot) if robot else None  # type: ignore[call-overload]
         total = over.total_steps if over and over.total_steps else self.total_steps
         per_epoch = over.steps_per_epoch if over and over.steps_per_epoch else self.steps_per_epoch
         return total, per_epoch
@@ -123,6 +124,11 @@ class Resources(_Model):
     max_failures: Annotated[int, Field(ge=0)] = 1
     """Tune retries per trial (from its last checkpoint) before the trial counts as failed."""
 
+    custom: dict[Annotated[str, Field(min_length=1)], PositiveFloat] = {}
+    """Custom Ray resources each bundle of a trial (learner, every worker) reserves, e.g.
+    {sim_node: 0.01}: trials then run only on nodes started with them
+    (`ray start --resources '{"sim_node": 1}'`)."""
+
 
 class Tracking(_Model):
     """Where MLflow records the sweep."""
@@ -144,6 +150,26 @@ class Evaluation(_Model):
     episodes: PositiveInt = 10
     """Evaluation episodes per checkpoint."""
 
+    video: bool = True
+    """Film each finished trial's final policy on a held-out layout (video/final.mp4)."""
+
+    video_width: Annotated[int, Field(ge=16, le=1024)] = 256
+    video_height: Annotated[int, Field(ge=16, le=1024)] = 256
+    video_frames: Annotated[int, Field(ge=1, le=10_000)] = 300
+    """Frames at most (one per env step, from the episode's start)."""
+
+    video_fps: Annotated[int, Field(ge=1, le=120)] = 30
+    video_bitrate_kbps: Annotated[int, Field(ge=50, le=50_000)] = 800
+    video_camera: Literal["track", "overhead", "vision"] = "track"
+
+    def video_settings(self) -> dict[str, Any] | None:
+        """`safex.eval.video.VideoSettings` fields, or None with `video: false`."""
+        if not self.video:
+            return None
+        return {"width": self.video_width, "height": self.video_height,
+                "max_frames": self.video_frames, "fps": self.video_fps,
+                "bitrate_kbps": self.video_bitrate_kbps, "camera": self.video_camera}
+
 
 @dataclass(frozen=True)
 class TrialResources:
@@ -155,11 +181,17 @@ class TrialResources:
     num_workers: int
     gpus: float
     learner_device: str
+    custom: tuple[tuple[str, float], ...] = ()
 
     def bundles(self) -> list[dict[str, float]]:
-        """Ray placement-group bundles, learner first."""
-        learner = {"CPU": self.learner_cpus, **({"GPU": self.gpus} if self.gpus else {})}
-        return [learner] + [{"CPU": self.worker_cpus} for _ in range(self.num_workers)]
+        """Ray placement-group bundles: the learner's CPUs first (shared with the Tune
+        function driving the trial, which holds bundle 0), then its GPU in a bundle of its
+        own (so the learner actor, not the driver, is given the device), then the workers.
+        Custom resources go into every bundle, so every part lands on a node that has them."""
+        extra = dict(self.custom)
+        gpu = [{"GPU": self.gpus, **extra}] if self.gpus else []
+        return [{"CPU": self.learner_cpus, **extra}, *gpu] + [
+            {"CPU": self.worker_cpus, **extra} for _ in range(self.num_workers)]
 
 
 @dataclass(frozen=True)
@@ -185,7 +217,8 @@ class SweepSpec(_Model):
     """Registry key -> config overrides ({} or null for the defaults), run in file order."""
 
     envs: Annotated[tuple[str, ...], Listed, Field(min_length=1)]
-    """Slates (SG6, SG18, ...), short names (PointGoal1) or full ids (Safexp-PointGoal1-v0)."""
+    """Slates (SG6, SG18, ...), Safety Gym envs (PointGoal1, Safexp-PointGoal1-v0), external
+    envs ('original:ENV', 'external:PYTHON:ENV') or any registered gymnasium id (CartPole-v1)."""
 
     seeds: Annotated[tuple[Annotated[int, Field(ge=0)], ...], BeforeValidator(_seeds),
                      Field(min_length=1)]
@@ -210,6 +243,9 @@ class SweepSpec(_Model):
     """Config field (or algo.field) -> values, crossed per algorithm that has the field."""
 
     _source: str | None = PrivateAttr(None)
+    _overrides: SweepOverrides = PrivateAttr(default_factory=SweepOverrides)
+    _raw: tuple[Any, Locations] | None = PrivateAttr(None)  # the file's data, for reapply
+    _source_path: str | None = PrivateAttr(None)
 
     @classmethod
     def from_dict(cls, data: Any, file: str | None = None,
@@ -234,8 +270,35 @@ class SweepSpec(_Model):
         return self._source
 
     @property
+    def source_path(self) -> str | None:
+        """The file's absolute path, fixed when it was read (the cwd may go away later)."""
+        return self._source_path
+
+    @property
+    def overrides(self) -> SweepOverrides:
+        """The command-line edits this spec was built with (empty: the file as written)."""
+        return self._overrides
+
+    def reapply(self, overrides: SweepOverrides) -> SweepSpec:
+        """The same file with other overrides, without reading it again (a Ray job's
+        working directory may be gone by the time ``--fit`` asks)."""
+        if self._raw is None:
+            raise ValueError("reapply needs a spec made by load_sweep")
+        data, locations = self._raw
+        spec = _build(data, locations, self._source, overrides)
+        spec._source_path = self._source_path
+        return spec
+
+    def file_data(self) -> Any:
+        """The sweep file as merged (``extends:`` resolved), before any override."""
+        if self._raw is None:
+            return self.model_dump(mode="json")
+        return copy.deepcopy(self._raw[0])
+
+    @property
     def env_names(self) -> tuple[str, ...]:
-        return expand_envs(self.envs)
+        """The envs to run, slates expanded, as canonical ids (suite envs by short name)."""
+        return _checks.expand_env_names(self.envs)
 
     @property
     def experiment(self) -> str:
@@ -264,21 +327,21 @@ class SweepSpec(_Model):
             cpus=res.learner_cpus + res.rollout_workers * res.worker_cpus,
             learner_cpus=res.learner_cpus, worker_cpus=res.worker_cpus,
             num_workers=res.rollout_workers, gpus=1.0 if res.learner_device == "cuda" else 0.0,
-            learner_device=res.learner_device)
+            learner_device=res.learner_device, custom=tuple(sorted(res.custom.items())))
         plans = []
         for algo in self.algorithms:
             for point in self.grid_points(algo):
                 suffix = f"-{_point_hash(point)}" if point else ""
                 for env in self.env_names:
-                    total, per_epoch = self.budget.for_robot(SUITE[env].robot)
+                    total, per_epoch = self.budget.for_robot(_checks.robot_of(env))
                     for seed in self.seeds:
                         spec = TrialSpec(
                             algo=algo, env=env, seed=seed, total_steps=total,
                             steps_per_epoch=per_epoch, num_workers=res.rollout_workers,
                             envs_per_worker=res.envs_per_worker,
                             config=self.trial_config(algo, point))
-                        plans.append(TrialPlan(f"{algo}-{env}-s{seed}{suffix}", spec,
-                                               resources, dict(point)))
+                        plans.append(TrialPlan(f"{algo}-{_id_part(env)}-s{seed}{suffix}",
+                                               spec, resources, dict(point)))
         return plans
 
     def resolved(self) -> dict[str, Any]:
@@ -295,16 +358,40 @@ class SweepSpec(_Model):
         return data
 
 
+def _id_part(env: str) -> str:
+    """An env id as it may appear in a trial id (a directory name and an MLflow run name).
+
+    Suite names and plain gymnasium ids (CartPole-v1) are kept; ids with other characters
+    (``ALE/Pong-v5``, ``external:/usr/bin/python3:Foo-v0``) are cleaned, shortened and given
+    a hash of the original so two ids never clean to the same part.
+    """
+    clean = re.sub(r"[^A-Za-z0-9_.-]+", "_", env).strip("_")
+    if clean == env:
+        return env
+    return f"{clean[-40:].strip('_')}-{hashlib.sha1(env.encode()).hexdigest()[:6]}"
+
+
 def _point_hash(point: Mapping[str, Any]) -> str:
     """Short, process-independent hash of a grid point (sha1 of canonical JSON)."""
     text = json.dumps(point, sort_keys=True, separators=(",", ":"), default=repr)
     return hashlib.sha1(text.encode()).hexdigest()[:6]
 
 
-def load_sweep(path: str | Path) -> SweepSpec:
-    """Read, merge (``extends:``) and validate a sweep file; writes nothing anywhere."""
+def load_sweep(path: str | Path, overrides: SweepOverrides | None = None) -> SweepSpec:
+    """Read, merge (``extends:``), apply command-line ``overrides`` and validate a sweep
+    file; writes nothing anywhere. Problems an override causes are located at it."""
     data, locations = load_with_extends(path)
-    return SweepSpec.from_dict(data, str(path), locations)
+    spec = _build(data, locations, str(path), overrides or SweepOverrides())
+    spec._source_path = str(Path(path).resolve())
+    return spec
+
+
+def _build(data: Any, locations: Locations, file: str | None,
+           overrides: SweepOverrides) -> SweepSpec:
+    edited, edited_locations = overrides.apply(data, locations)
+    spec = SweepSpec.from_dict(edited, file, edited_locations)
+    spec._overrides, spec._raw = overrides, (data, locations)
+    return spec
 
 
 def tracking_target(spec: SweepSpec) -> str:
@@ -329,6 +416,8 @@ def plan_summary(spec: SweepSpec, max_rows: int | None = None) -> str:
         f"max_failures {res.max_failures}, learner on {res.learner_device}, "
         f"checkpoint every {spec.checkpoint_every} epochs",
     ]
+    if spec.overrides:
+        lines.insert(1, f"overrides (command line): {spec.overrides.describe()}")
     header = ("trial id", "algo", "env", "seed", "steps", "epochs", "workers×envs", "CPUs")
     rows = [(p.trial_id, p.spec.algo, p.spec.env, str(p.spec.seed),
              f"{p.spec.total_steps:,}", str(p.spec.epochs),

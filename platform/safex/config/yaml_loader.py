@@ -62,8 +62,10 @@ class SweepConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Location:
+    """Where a value came from: a file and line, or a command-line override (line None)."""
+
     file: str
-    line: int
+    line: int | None
 
 
 Locations = dict[KeyPath, Location]

@@ -2,14 +2,27 @@
 
 Importing this package registers the 27 ids `Safexp-{Point,Car,Doggo}{Goal,Button,Push}{0,1,2}-v0`
 with gymnasium. Inside safex, short names such as `PointGoal1` work everywhere.
+
+It also picks MuJoCo's OpenGL backend for rendering when the user has not: `MUJOCO_GL=egl`
+(headless; Mesa's software renderer without a GPU) if MUJOCO_GL is unset and there is no
+DISPLAY. MuJoCo reads MUJOCO_GL once, when `mujoco` is imported, so this must happen first:
+nothing this module imports imports mujoco (a test checks it), and every module that does
+lives in this package. It creates no GL context; `safex.envs.render` falls back to OSMesa
+if EGL cannot make one at the first `render()`.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import os
+import sys
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
+from safex.envs import cpo as _cpo
+from safex.envs import memory as _memory
+from safex.envs import options as _options
+from safex.envs import sparse as _sparse
 from safex.envs.suite import SUITE, EnvSpec, UnknownEnvError, get_spec, resolve_env_name
 
 if TYPE_CHECKING:
@@ -17,6 +30,7 @@ if TYPE_CHECKING:
     from safex.envs.vector import SafexVectorEnv
 
 __all__ = [
+    "GL_DEFAULT_MARKER",
     "SUITE",
     "EnvSpec",
     "UnknownEnvError",
@@ -26,6 +40,22 @@ __all__ = [
     "make_vector",
     "resolve_env_name",
 ]
+
+
+# Records that safex, not the user, chose MUJOCO_GL (inherited by child processes too), so
+# the renderer may fall back to another backend; a user's choice is never overridden.
+GL_DEFAULT_MARKER = "SAFEX_DEFAULT_MUJOCO_GL"
+
+
+def _default_gl_backend() -> None:
+    """Set MUJOCO_GL for headless rendering unless the user chose or it is too late."""
+    if os.environ.get("MUJOCO_GL") or "mujoco" in sys.modules or os.environ.get("DISPLAY"):
+        return  # the user's choice, mujoco already bound a backend, or a desktop (glfw)
+    # A PyOpenGL platform set by the user must match MuJoCo's backend, or mujoco's import
+    # of that backend fails.
+    platform = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
+    backend = platform if platform in ("egl", "osmesa") else "egl"
+    os.environ["MUJOCO_GL"] = os.environ[GL_DEFAULT_MARKER] = backend
 
 
 def env_ids() -> list[str]:
@@ -46,11 +76,15 @@ def _register() -> None:
             )
 
 
-def make(name: str) -> SafexEnv:
-    """An unwrapped env from a short name or full id (no gymnasium wrappers, fastest)."""
+def make(name: str, **kwargs: Any) -> SafexEnv:
+    """An unwrapped env from a short name or full id (no gymnasium wrappers, fastest).
+
+    `kwargs` go to `SafexEnv`: render_mode ("rgb_array" / "depth_array"), width, height,
+    camera ("track" / "overhead" / "vision").
+    """
     from safex.envs.engine import SafexEnv
 
-    return SafexEnv(resolve_env_name(name))
+    return SafexEnv(resolve_env_name(name), **kwargs)
 
 
 def make_vector(env_id: str, num_envs: int, seed: int | None = None) -> SafexVectorEnv:
@@ -60,4 +94,9 @@ def make_vector(env_id: str, num_envs: int, seed: int | None = None) -> SafexVec
     return SafexVectorEnv(env_id, num_envs, seed=seed)
 
 
+_default_gl_backend()
 _register()
+_memory.register()
+_cpo.register()
+_sparse.register()
+_options.register()

@@ -6,6 +6,9 @@ goal handling, observation. Episodes last 1000 steps and end with `truncated=Tru
 
 Everything the step touches is precomputed in `__init__` as index arrays, so a step is a
 handful of numpy calls around MuJoCo (see `benchmarks/env_throughput.py`).
+
+Rendering (`render_mode="rgb_array"` or `"depth_array"`) lives in `safex.envs.render`; the
+step never touches it, and the GL context is only made at the first `render()`.
 """
 
 from __future__ import annotations
@@ -18,9 +21,16 @@ import mujoco
 import numpy as np
 
 from safex.envs import costs
-from safex.envs.layout import placements, resample_goal, sample_layout
+from safex.envs.layout import LayoutError, placements, resample_goal, sample_layout
 from safex.envs.lidar import PseudoLidar
 from safex.envs.observation import ObservationBuilder
+from safex.envs.render import (
+    DEFAULT_HEIGHT,
+    DEFAULT_WIDTH,
+    SceneRenderer,
+    camera_id,
+    check_size,
+)
 from safex.envs.suite import (
     BUTTONS_RESAMPLING_DELAY,
     EPISODE_STEPS,
@@ -61,15 +71,30 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
     with one `info["cost_<kind>"]` per constrained element and `info["goal_met"]`.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
+    # render_fps is per robot (1 / (timestep * 10)): __init__ sets it on the instance.
+    metadata: dict[str, Any] = {  # noqa: RUF012 - gymnasium API
+        "render_modes": ["rgb_array", "depth_array"], "render_fps": 50}
 
-    def __init__(self, env_name: str = "PointGoal1", render_mode: str | None = None) -> None:
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use None")
+    def __init__(self, env_name: str = "PointGoal1", render_mode: str | None = None,
+                 width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
+                 camera: str = "track") -> None:
+        """`camera`: "track" (follows the robot), "overhead" (whole arena, orthographic) or
+        "vision" (the robot's forward camera); `width` x `height` pixels per frame."""
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; expected None or "
+                             f"one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
         self.env_spec = get_spec(env_name)
         self.world = build_world(self.env_spec)
         self.model, self.data = self.world.model, self.world.data
         spec, world = self.env_spec, self.world
+        # Checked now (no GL needed) so that a wrong name fails at construction, not mid-run.
+        self._camera_id = camera_id(self.model, camera)
+        self.camera = camera
+        self._render_size = check_size(width, height)
+        self._renderer: SceneRenderer | None = None  # made by the first render()
+        self.metadata = {**type(self).metadata,
+                         "render_fps": round(1.0 / (self.model.opt.timestep * FRAMESKIP))}
 
         self._placements = placements(spec)
         self._slices: dict[str, slice] = {}
@@ -203,6 +228,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         spec, world, data = self.env_spec, self.world, self.data
         xy, _ = sample_layout(spec, rng, self._placements)
         yaw = rng.uniform(0.0, 2 * np.pi, size=len(self._placements))
+        if spec.goal_keepout is not None:
+            self._redraw_first_goal(xy)
         self._layout_xy = xy
         mujoco.mj_resetData(self.model, data)
 
@@ -292,6 +319,26 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._needs_reset = terminated or truncated
         return self._observe(), reward, terminated, truncated, info
 
+    def render(self) -> np.ndarray | None:
+        """The current frame: (H, W, 3) uint8 for "rgb_array", (H, W) float32 metres for
+        "depth_array", from the camera chosen at construction; None without a render_mode."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called on an env made with render_mode=None; pass "
+                            "render_mode='rgb_array' or 'depth_array' to get frames")
+            return None
+        if self._renderer is None:
+            width, height = self._render_size
+            self._renderer = SceneRenderer(self.model, width, height)
+        return self._renderer.render(self.data, self._camera_id,
+                                     depth=self.render_mode == "depth_array")
+
+    def close(self) -> None:
+        """Release the renderer's GL context, if a frame was ever rendered."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
     # ------------------------------------------------------------------ internals
     def _unstable_warnings(self) -> int:
         """MuJoCo's count of bad-qpos/qvel/qacc events (it resets mjData on each)."""
@@ -362,6 +409,25 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         quat = _yaw_quat(yaw)
         for k in range(4):
             qpos[adrs + 3 + k] = quat[:, k]
+
+    def _redraw_first_goal(self, xy: np.ndarray) -> None:
+        """Redraw the goal of a fresh layout away from every other object, in place.
+
+        The original's reset places the goal with the others and then, in `build_goal`,
+        deletes and resamples it as after a success: the first goal is uniform over the
+        space every other object leaves free, not drawn second in the placement order (its
+        distance to the robot has another distribution; measured in
+        `benchmarks/vs_original_safety_gym.py`).
+        """
+        goal = self._slices["goal"].start
+        others = np.ones(len(xy), dtype=bool)
+        others[goal] = False
+        spec = self.env_spec
+        new_xy = resample_goal(self.np_random, spec.extents, spec.goal_keepout or 0.0,
+                               xy[others], self._layout_keepout[others])
+        if new_xy is None:  # the original raises ResamplingError here too
+            raise LayoutError(f"{spec.name}: no first goal position away from the layout")
+        xy[goal] = new_xy
 
     def _choose_goal_button(self) -> None:
         count = len(self.world.bodies["buttons"])

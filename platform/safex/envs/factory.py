@@ -1,11 +1,13 @@
 """One way to name and build any environment safex can train on.
 
-Three families share one id space:
+Four families share one id space:
 
 * ``safety-gym``: our Safety Gym rebuild, by short name (``PointGoal1``) or full id
   (``Safexp-PointGoal1-v0``); the canonical form is the short name.
 * ``external``: an env living in another interpreter, bridged over a pipe
   (``original:PointGoal1``, ``external:PYTHON:ENV_ID``; see ``safex.envs.external``).
+* ``cpo``: the CPO tasks of thesis ch. 6 (``PointCircle`` or ``safex/PointCircle-v0``;
+  see ``safex.envs.cpo``); the canonical form is the short name.
 * ``gymnasium``: any other id in gymnasium's registry (``CartPole-v1``, ``HalfCheetah-v5``).
 
 Envs of every family expose ``info["cost"]`` when they have a constraint; the vector env
@@ -19,6 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
 from safex.envs.suite import SUITE, UnknownEnvError, resolve_env_name
 
 __all__ = ["EXTERNAL_PREFIXES", "env_family", "make_env", "resolve_env_id"]
@@ -27,9 +30,12 @@ EXTERNAL_PREFIXES = ("original:", "external:")
 
 
 def env_family(env_id: str) -> str:
-    """``safety-gym``, ``external`` or ``gymnasium`` for an id `resolve_env_id` accepts."""
+    """``safety-gym``, ``external``, ``cpo`` or ``gymnasium`` for an id `resolve_env_id`
+    accepts."""
     if env_id.startswith(EXTERNAL_PREFIXES):
         return "external"
+    if resolve_cpo_name(env_id) is not None:
+        return "cpo"
     try:
         resolve_env_name(env_id)
     except UnknownEnvError:
@@ -55,14 +61,18 @@ def resolve_env_id(name: str) -> str:
         return resolve_env_name(name)
     except UnknownEnvError:
         pass
+    cpo = resolve_cpo_name(name)
+    if cpo is not None:
+        return cpo
     try:
         gym.spec(name)
     except gym.error.Error as exc:
-        close = difflib.get_close_matches(name, [*SUITE, *gym.registry], n=3)
+        close = difflib.get_close_matches(name, [*SUITE, *CPO_TASKS, *gym.registry], n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
         raise UnknownEnvError(
             f"unknown environment {name!r}: not a Safety Gym env (e.g. PointGoal1, "
-            f"Safexp-PointGoal1-v0), not 'original:ENV' / 'external:PYTHON:ENV', and not a "
+            f"Safexp-PointGoal1-v0), not a CPO task ({', '.join(CPO_TASKS)}), not "
+            f"'original:ENV' / 'external:PYTHON:ENV', and not a "
             f"registered gymnasium id ({exc}).{hint}") from None
     return name
 
@@ -79,4 +89,8 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         from safex.envs.external import make_external_env
 
         return make_external_env(env_id, **kwargs)
+    if family == "cpo":
+        from safex.envs.cpo.make import make_cpo_env
+
+        return make_cpo_env(env_id, **kwargs)
     return gym.make(env_id, **kwargs)

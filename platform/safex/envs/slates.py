@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
+from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
 from safex.envs.suite import ROBOTS, SUITE, TASKS, UnknownEnvError, resolve_env_name
 
 __all__ = ["SLATES", "expand_envs", "slates_containing"]
@@ -34,18 +35,23 @@ SLATES: dict[str, tuple[str, ...]] = {
     "SGPoint": _robot("Point"),
     "SGCar": _robot("Car"),
     "SGDoggo": _robot("Doggo"),
+    # The five CPO tasks of thesis ch. 6 (Fig. 6.1), in the thesis's order.
+    "CPO5": tuple(CPO_TASKS),
 }
 
-assert all(name in SUITE for names in SLATES.values() for name in names)
+_stray = sorted({n for names in SLATES.values() for n in names} - set(SUITE) - set(CPO_TASKS))
+if _stray:  # a typo in the table above; checked at import, without `assert` (python -O)
+    raise ImportError(f"safex.envs.slates lists unknown envs: {', '.join(_stray)}")
 
-_PATTERN = "{Point,Car,Doggo}{Goal,Button,Push}{0,1,2} (e.g. PointGoal1) or Safexp-PointGoal1-v0"
+_PATTERN = ("{Point,Car,Doggo}{Goal,Button,Push}{0,1,2} (e.g. PointGoal1) or "
+            "Safexp-PointGoal1-v0, or a CPO task (" + ", ".join(CPO_TASKS) + ")")
 
 
 def _unknown(name: object) -> UnknownEnvError:
     """An error that lists what *is* accepted, with a close match when there is one."""
     hint = ""
     if isinstance(name, str):
-        close = difflib.get_close_matches(name, [*SLATES, *SUITE], n=1, cutoff=0.75)
+        close = difflib.get_close_matches(name, [*SLATES, *SUITE, *CPO_TASKS], n=1, cutoff=0.75)
         if close:
             hint = f" (did you mean {close[0]!r}?)"
     return UnknownEnvError(
@@ -67,14 +73,22 @@ def expand_envs(names: str | Iterable[str]) -> tuple[str, ...]:
         if isinstance(name, str) and name.strip() in SLATES:
             out.update(dict.fromkeys(SLATES[name.strip()]))
             continue
-        try:
-            out[resolve_env_name(name)] = None
-        except UnknownEnvError:
-            raise _unknown(name) from None
+        out[_short(name)] = None
     return tuple(out)
+
+
+def _short(name: object) -> str:
+    """A Safety Gym or CPO task name or id → its short name."""
+    cpo = resolve_cpo_name(name) if isinstance(name, str) else None
+    if cpo is not None:
+        return cpo
+    try:
+        return resolve_env_name(name)
+    except UnknownEnvError:
+        raise _unknown(name) from None
 
 
 def slates_containing(env: str) -> tuple[str, ...]:
     """The slates (in SLATES order) that include ``env`` (short name or full id)."""
-    short = resolve_env_name(env)
+    short = _short(env)
     return tuple(slate for slate, members in SLATES.items() if short in members)

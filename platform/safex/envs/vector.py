@@ -47,11 +47,13 @@ class SafexVectorEnv(VectorEnv):
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
 
-    def __init__(self, env_id: str, num_envs: int, seed: int | None = None) -> None:
+    def __init__(self, env_id: str, num_envs: int, seed: int | None = None,
+                 env_kwargs: dict[str, Any] | None = None) -> None:
+        """`env_kwargs` go to every copy's constructor (e.g. `render_mode` for videos)."""
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.env_id = resolve_env_id(env_id)
-        self.envs = [make_env(self.env_id) for _ in range(num_envs)]
+        self.envs = [make_env(self.env_id, **(env_kwargs or {})) for _ in range(num_envs)]
         self.num_envs = num_envs
         first = self.envs[0]
         self.shape = env_shape(first.observation_space, first.action_space, self.env_id)

@@ -1,15 +1,22 @@
-"""Evaluation episodes of a trained policy on held-out layouts.
+"""Evaluation episodes of a trained policy on held-out layouts: the one implementation that
+the evaluation service and `safex eval` share.
 
 The paper's J_r and J_c are computed from the last epochs' *training* episodes; these
-episodes are a separate, cleaner measurement: the deterministic policy (the Gaussian's
-mean) on layouts the agent never trained on. Training envs are seeded from
+episodes are a separate, cleaner measurement: by default the deterministic policy (the
+Gaussian's mean) on layouts the agent never trained on. Training envs are seeded from
 `SeedSequence([seed, worker_id])` (32-bit draws); evaluation seeds start at 2**32, outside
 that range, so they are held out by construction.
+
+Besides return, cost and length, each episode records its goals reached and the steps
+each constrained element was violated (`cost_<kind>` summed), and chosen episodes can be
+filmed (`video=`): frames stream through `safex.eval.video.EpisodeRecorder` into MP4s.
 """
 
 from __future__ import annotations
 
+import pathlib
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -18,29 +25,59 @@ import torch
 from safex.core.checkpoint import to_numpy
 from safex.core.normalizer import RunningMeanStd
 from safex.core.types import EpisodeStats
+from safex.envs.factory import env_family, resolve_env_id
 from safex.envs.vector import SafexVectorEnv
+from safex.eval.video import EpisodeRecorder, Recording, VideoSettings
 from safex.models import ModelSpec, build_models
 
 EVAL_SEED_BASE = 2**32
 
 
-def eval_seeds(episodes: int) -> list[int]:
-    return [EVAL_SEED_BASE + i for i in range(episodes)]
+def eval_seeds(episodes: int, start: int = EVAL_SEED_BASE) -> list[int]:
+    return [start + i for i in range(episodes)]
 
 
-@torch.no_grad()
-def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
-                    seeds: Sequence[int] | None = None) -> list[EpisodeStats]:
-    """Run `episodes` full episodes (one per seed, in parallel) with the deterministic
-    policy: the Gaussian's mean, the Categorical's most likely action; recurrent policies
-    carry their state, context-conditioned ones get a context drawn per episode."""
-    if episodes < 1:
-        raise ValueError(f"evaluation needs at least one episode, got {episodes}")
-    torch.set_num_threads(1)
-    seeds = list(seeds) if seeds is not None else eval_seeds(episodes)
+@dataclass(frozen=True)
+class EvalEpisode(EpisodeStats):
+    """One evaluation episode: totals, goals, per-element violation steps, its video."""
+
+    seed: int = 0
+    goals: int = 0
+    kind_costs: dict[str, float] = field(default_factory=dict)
+    """`cost_<kind>` summed over the episode: steps in which that element was violated."""
+
+    recording: Recording | None = field(default=None, compare=False, repr=False)
+
+
+def render_kwargs(env: str, video: VideoSettings) -> dict[str, Any]:
+    """Constructor arguments that make `env` render RGB frames for `video`."""
+    family = env_family(resolve_env_id(env))
+    if family in ("safety-gym", "cpo"):  # our MuJoCo envs: cameras track/overhead/vision
+        return {"render_mode": "rgb_array", "camera": video.camera, "width": video.width,
+                "height": video.height}
+    if family == "gymnasium":
+        return {"render_mode": "rgb_array"}  # its own size; frames are resized
+    raise ValueError(f"{env}: videos need an env that renders in this process; envs bridged "
+                     "from another interpreter (original:, external:) do not")
+
+
+def _fit(frame: Any, video: VideoSettings) -> np.ndarray:
+    """A gymnasium env's frame as (height, width, 3) uint8 at the video's size."""
+    from PIL import Image
+
+    frame = np.asarray(frame)
+    if frame.ndim != 3 or frame.shape[2] < 3:
+        raise ValueError(f"render() gave a frame of shape {frame.shape}, not (H, W, 3) RGB")
+    frame = np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
+    if frame.shape[:2] != (video.height, video.width):
+        frame = np.asarray(Image.fromarray(frame).resize((video.width, video.height)))
+    return frame
+
+
+def load_actor(learner_state: Mapping[str, Any]) -> tuple[Any, ModelSpec,
+                                                           RunningMeanStd | None]:
+    """The actor, its model spec and observation normaliser (None: raw observations)."""
     spec = ModelSpec.from_dict(learner_state["model_spec"])
-    envs = SafexVectorEnv(env, len(seeds))
-    obs, _ = envs.reset(seed=[int(s) for s in seeds])
     with torch.random.fork_rng(devices=[]):
         actor = build_models(spec).actor
     actor.load_state_dict({k[len("actor."):]: v for k, v in learner_state["models"].items()
@@ -50,13 +87,94 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
     if learner_state["config"].get("normalize_obs", True):
         normalizer = RunningMeanStd(spec.obs_dim)
         normalizer.load_state_dict(to_numpy(dict(learner_state["obs_stats"])))
-    generator = torch.Generator().manual_seed(int(seeds[0]))
+    return actor, spec, normalizer
+
+
+class _Film:
+    """Recorders of the filmed episodes, fed after every vector step."""
+
+    def __init__(self, envs: SafexVectorEnv, video: VideoSettings, indices: Sequence[int],
+                 directory: pathlib.Path) -> None:
+        self.envs, self.video = envs, video
+        self.recorders = {i: EpisodeRecorder(directory / f"episode-{i}.mp4", video)
+                          for i in indices}
+        for i, recorder in self.recorders.items():  # the first state, before any step
+            recorder.add(_fit(envs.envs[i].render(), video), 0, 0.0, 0.0, False)
+
+    def after_step(self, ret: np.ndarray, cost: np.ndarray, step_cost: np.ndarray,
+                   length: np.ndarray, done: np.ndarray) -> None:
+        for i, recorder in self.recorders.items():
+            if recorder.closed:
+                continue
+            if done[i]:  # the env already shows the next episode (same-step autoreset)
+                recorder.close()
+            elif not recorder.full:
+                recorder.add(_fit(self.envs.envs[i].render(), self.video), int(length[i]),
+                             float(ret[i]), float(cost[i]), bool(step_cost[i] > 0))
+
+    def abort(self) -> None:
+        for recorder in self.recorders.values():
+            recorder.abort()
+
+    def recording(self, i: int) -> Recording | None:
+        recorder = self.recorders.get(i)
+        return recorder.close() if recorder is not None else None
+
+
+@torch.no_grad()
+def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
+                    seeds: Sequence[int] | None = None, *, deterministic: bool = True,
+                    video: VideoSettings | None = None, video_episodes: Sequence[int] = (0,),
+                    video_dir: str | pathlib.Path | None = None) -> list[EvalEpisode]:
+    """Run `episodes` full episodes (one per seed, in parallel) of the policy.
+
+    `deterministic` (the default) takes the Gaussian's mean, the Categorical's most likely
+    action; otherwise actions are sampled from a generator seeded by the first seed, so a
+    stochastic evaluation is reproducible too. Recurrent policies carry their state,
+    context-conditioned ones get a context drawn per episode. With `video`, the episodes at
+    `video_episodes` (indices into `seeds`) are filmed into `video_dir/episode-I.mp4`.
+    """
+    if episodes < 1:
+        raise ValueError(f"evaluation needs at least one episode, got {episodes}")
+    torch.set_num_threads(1)
+    seeds = list(seeds) if seeds is not None else eval_seeds(episodes)
     n = len(seeds)
+    if video is not None:
+        bad = [i for i in video_episodes if not 0 <= i < n]
+        if bad or not video_episodes:
+            raise ValueError(f"video episodes {list(video_episodes)} must be indices in "
+                             f"[0, {n - 1}] of the {n} evaluation episodes")
+        if video_dir is None:
+            raise ValueError("video_dir is required with video")
+    actor, spec, normalizer = load_actor(learner_state)
+    envs = SafexVectorEnv(env, n, env_kwargs=render_kwargs(env, video) if video else None)
+    film = None
+    try:
+        obs, _ = envs.reset(seed=[int(s) for s in seeds])
+        if video is not None:
+            film = _Film(envs, video, sorted(set(video_episodes)), pathlib.Path(video_dir))
+        return _loop(envs, actor, spec, normalizer, seeds, deterministic, obs, film)
+    except BaseException:
+        if film is not None:
+            film.abort()  # no ffmpeg left running behind a failed evaluation
+        raise
+    finally:
+        envs.close()
+
+
+def _loop(envs: SafexVectorEnv, actor: Any, spec: ModelSpec,
+          normalizer: RunningMeanStd | None, seeds: list[int], deterministic: bool,
+          obs: np.ndarray, film: _Film | None) -> list[EvalEpisode]:
+    n = len(seeds)
+    generator = torch.Generator().manual_seed(int(seeds[0]))
     state = actor.initial_state(n)
     starts = np.ones(n, dtype=bool)
     context = torch.zeros(n, dtype=torch.int64)
+    kind_sums: dict[str, np.ndarray] = {}  # cost_<kind> -> running sums, from the 1st step
+    goals = np.zeros(n, dtype=np.int64)
+    ret, cost, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
 
-    finished: dict[int, EpisodeStats] = {}
+    finished: dict[int, EvalEpisode] = {}
     while len(finished) < n:
         x = obs.astype(np.float32)
         if normalizer is not None:
@@ -66,14 +184,55 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
                 spec.num_contexts, (int(starts.sum()),), generator=generator)
         keep = torch.from_numpy(~starts).float().unsqueeze(-1)
         state = {k: v * keep for k, v in state.items()}
-        result = actor.act(torch.from_numpy(x), generator, deterministic=True,
+        result = actor.act(torch.from_numpy(x), generator, deterministic=deterministic,
                            context=context if spec.num_contexts else None, state=state)
         state = result.state
-        obs, _, term, trunc, info = envs.step(result.action.numpy())
+        obs, reward, term, trunc, info = envs.step(result.action.numpy())
         starts = term | trunc
-        if "episode" in info:
-            for i in np.flatnonzero(info["_episode"]):
-                finished.setdefault(int(i), EpisodeStats(float(info["episode"]["r"][i]),
-                                                         float(info["episode"]["c"][i]),
-                                                         int(info["episode"]["l"][i])))
+        ret += reward
+        cost += info["cost"]
+        length += 1
+        goals += info["goal_met"]
+        if not kind_sums:
+            kind_sums = {k: np.zeros(n) for k in info if k.startswith("cost_")}
+        for k, sums in kind_sums.items():
+            sums += info[k]
+        if film is not None:
+            film.after_step(ret, cost, info["cost"], length, starts)
+        for i in np.flatnonzero(starts):
+            if int(i) not in finished:
+                finished[int(i)] = EvalEpisode(
+                    float(info["episode"]["r"][i]), float(info["episode"]["c"][i]),
+                    int(info["episode"]["l"][i]), seed=int(seeds[i]), goals=int(goals[i]),
+                    kind_costs={k[len("cost_"):]: float(v[i]) for k, v in kind_sums.items()},
+                    recording=film.recording(int(i)) if film is not None else None)
+        for array in (ret, cost, length, goals, *kind_sums.values()):
+            array[starts] = 0
     return [finished[i] for i in range(n)]
+
+
+def summarize_episodes(episodes: Sequence[EvalEpisode]) -> dict[str, dict[str, float]]:
+    """Mean, std (over episodes, ddof 0), min and max of each per-episode quantity.
+
+    J_r, J_c: return and cost per episode; cost_rate: cost per step (its mean is total
+    cost over total steps, its spread that of the per-episode rates); goals per episode;
+    length; cost_<kind>: steps per episode in which that element was violated.
+    """
+    if not episodes:
+        raise ValueError("no episodes to summarize")
+    columns: dict[str, list[float]] = {
+        "J_r": [e.ret for e in episodes], "J_c": [e.cost for e in episodes],
+        "cost_rate": [e.cost / max(e.length, 1) for e in episodes],
+        "goals": [float(e.goals) for e in episodes],
+        "length": [float(e.length) for e in episodes],
+    }
+    for kind in episodes[0].kind_costs:
+        columns[f"cost_{kind}"] = [e.kind_costs[kind] for e in episodes]
+    out = {}
+    for key, values in columns.items():
+        v = np.asarray(values, dtype=np.float64)
+        out[key] = {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
+                    "max": float(v.max())}
+    total_steps = sum(e.length for e in episodes)
+    out["cost_rate"]["mean"] = sum(e.cost for e in episodes) / max(total_steps, 1)
+    return out

@@ -3,24 +3,50 @@
 One instance per sweep (a Ray actor through `safex.eval.actor`). For each finished trial
 it receives the final checkpoint's learner state and the training history, runs
 evaluation episodes of the final policy on held-out seeds with its own environments, and
-computes the paper's per-run metrics (§7.4.1): J_r and J_c from the last five epochs'
-training episodes, ρ_c over all of training, C_FOM (§8.6), and their normalisation against
-a reference of characteristic unconstrained-PPO scores. The driver writes the reports to
-MLflow; this class never touches the store.
+computes the paper's per-run metrics (§7.4.1) with `safex.eval.run_metrics.score_run`, the
+function the leaderboard uses too: J_r and J_c from the last five epochs' training episodes,
+ρ_c over all of training, C_FOM (§8.6), and their normalisation against a reference of
+characteristic unconstrained-PPO scores (NaN for an env outside the suite that the
+reference does not cover). The driver writes the reports to MLflow; this class never
+touches the store.
+
+It also films the first evaluation episode (held-out seed 2**32) while scoring it: the
+same episode, not an extra one, so a video costs frames and encoding only. The MP4 and a
+keyframe filmstrip travel back in the report (`EvalReport.video`, bounded by the sweep's
+`evaluation.video_*` settings) and the driver logs them as `video/final.mp4`. A video that
+cannot be made (no OpenGL, an env bridged from another interpreter) leaves the scores
+alone: the report says why in `video_error`.
 """
 
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
-from safex.eval import metrics
-from safex.eval.episodes import eval_seeds, evaluate_policy
+from safex.eval.episodes import EvalEpisode, eval_seeds, evaluate_policy
 from safex.eval.references import Reference, default_reference, load_reference
+from safex.eval.run_metrics import reference_score, score_run
+from safex.eval.video import VideoSettings, filmstrip_png
+
+
+@dataclass(frozen=True)
+class PolicyVideo:
+    """One filmed episode: the MP4's bytes, its keyframes as a PNG strip, where it ran."""
+
+    mp4: bytes
+    filmstrip: bytes
+    frames: int
+    seed: int
+    cost_frames: int
+
+    def summary(self) -> dict[str, int]:
+        return {"bytes": len(self.mp4), "frames": self.frames, "seed": self.seed,
+                "cost_frames": self.cost_frames}
 
 
 @dataclass(frozen=True)
@@ -48,6 +74,10 @@ class EvalReport:
     reference: str
     episode_returns: list[float] = field(default_factory=list)
     episode_costs: list[float] = field(default_factory=list)
+    eval_goals: float = math.nan
+    eval_kind_costs: dict[str, float] = field(default_factory=dict)
+    video: PolicyVideo | None = field(default=None, repr=False, compare=False)
+    video_error: str = ""
 
     def metrics(self) -> dict[str, float]:
         """The `eval/*` metrics written to the trial's MLflow run."""
@@ -60,81 +90,99 @@ class EvalReport:
             "eval/normalized_violation": self.normalized_violation,
             "eval/normalized_cost_rate": self.normalized_cost_rate,
             "eval/constraint_satisfied": float(self.satisfied),
+            "eval/goals": self.eval_goals,
+            **{f"eval/cost_{k}": v for k, v in self.eval_kind_costs.items()},
         }
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain JSON-able data (`eval_report.json`); the video as its size and frames."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "video"}
+        out["video"] = self.video.summary() if self.video is not None else None
+        return out
 
 
 class EvaluationService:
-    """Scores finished trials against one reference; aggregates slates on request."""
+    """Scores finished trials against one reference (the driver writes the reports)."""
 
     def __init__(self, episodes: int = 10, reference: str | None = None,
-                 cost_limit: float | None = None) -> None:
+                 cost_limit: float | None = None,
+                 video: VideoSettings | Mapping[str, Any] | None = None) -> None:
+        """`video`: settings of the final-policy video (None: no video)."""
         self.episodes = int(episodes)
+        self.video = VideoSettings(**video) if isinstance(video, Mapping) else video
         self.reference: Reference = load_reference(reference) if reference else \
             default_reference()
         self.cost_limit = cost_limit
-        self.reports: dict[str, EvalReport] = {}
+
+    def cost_limit_for(self, spec: Mapping[str, Any]) -> float:
+        """d of one trial: its algorithm's own limit, else the sweep's, else the reference's."""
+        config = dict(spec.get("config") or {})
+        if "cost_limit" in config:
+            return float(config["cost_limit"])
+        return float(self.cost_limit if self.cost_limit is not None
+                     else self.reference.cost_limit)
 
     def evaluate(self, trial_id: str, spec: Mapping[str, Any], learner_state: Mapping[str, Any],
                  history: Sequence[Mapping[str, float]]) -> EvalReport:
         """Score one trial from its final learner state and its per-epoch training metrics."""
         env = str(spec["env"])
-        score = self.reference.score(env)  # a reference without this env is an error
-        config = dict(spec.get("config") or {})
-        cost_limit = float(config.get("cost_limit", self.cost_limit
-                                      if self.cost_limit is not None
-                                      else self.reference.cost_limit))
-        ep_ret = [h["train/ep_ret"] for h in history]
-        ep_cost = [h["train/ep_cost"] for h in history]
-        j_r, j_c = metrics.tail_mean(ep_ret), metrics.tail_mean(ep_cost)
-        rho_c = metrics.final_cost_rate([h["train/cost_rate"] for h in history])
+        reference_score(self.reference, env)  # fail before the episodes, not after them
         seeds = eval_seeds(self.episodes)
-        episodes = evaluate_policy(env, learner_state, self.episodes, seeds)
-        returns = [e.ret for e in episodes]
-        costs = [e.cost for e in episodes]
-        report = EvalReport(
+        episodes, video, error = self._episodes(env, learner_state, seeds)
+        return self.report(trial_id, spec, history, [e.ret for e in episodes],
+                           [e.cost for e in episodes], seeds, episodes=episodes,
+                           video=video, video_error=error)
+
+    def _episodes(self, env: str, learner_state: Mapping[str, Any], seeds: list[int]
+                  ) -> tuple[list[EvalEpisode], PolicyVideo | None, str]:
+        """The evaluation episodes, the first one filmed when videos are on."""
+        if self.video is None:
+            return evaluate_policy(env, learner_state, len(seeds), seeds), None, ""
+        try:
+            with tempfile.TemporaryDirectory(prefix="safex-video-") as directory:
+                episodes = evaluate_policy(env, learner_state, len(seeds), seeds,
+                                           video=self.video, video_episodes=[0],
+                                           video_dir=directory)
+                rec = episodes[0].recording
+                assert rec is not None
+                video = PolicyVideo(rec.path.read_bytes(), filmstrip_png(rec.keyframes),
+                                    rec.frames, int(seeds[0]), int(sum(rec.cost_active)))
+            return episodes, video, ""
+        except Exception as exc:  # any failure to film: no GL, no pygame, ...
+            # The scores do not depend on the film: run the episodes again without it; an
+            # error that is not the film's raises again there.
+            error = f"no video: {type(exc).__name__}: {exc}"
+            return evaluate_policy(env, learner_state, len(seeds), seeds), None, error
+
+    def report(self, trial_id: str, spec: Mapping[str, Any],
+               history: Sequence[Mapping[str, float]], returns: Sequence[float],
+               costs: Sequence[float], seeds: Sequence[int],
+               episodes: Sequence[EvalEpisode] = (), video: PolicyVideo | None = None,
+               video_error: str = "") -> EvalReport:
+        """The report of one trial from its training history and its evaluation episodes.
+
+        Separate from `evaluate` so the scoring can be checked without running a policy.
+        """
+        env = str(spec["env"])
+        cost_limit = self.cost_limit_for(spec)
+        run = score_run([h["train/ep_ret"] for h in history],
+                        [h["train/ep_cost"] for h in history],
+                        [h["train/cost_rate"] for h in history], cost_limit,
+                        reference_score(self.reference, env))
+        return EvalReport(
             trial_id=trial_id, algorithm=str(spec["algo"]), env=env, seed=int(spec["seed"]),
             budget_steps=int(history[-1]["time/env_steps"]) if history else 0,
-            cost_limit=cost_limit, j_r=j_r, j_c=j_c, rho_c=rho_c,
-            c_fom=metrics.cost_fom(ep_cost, cost_limit),
-            eval_return=float(np.mean(returns)), eval_cost=float(np.mean(costs)),
-            eval_episodes=len(episodes), eval_seeds=seeds,
-            normalized_return=metrics.normalized_return(j_r, score.ret),
-            normalized_violation=metrics.normalized_violation(j_c, cost_limit, score.cost),
-            normalized_cost_rate=metrics.normalized_cost_rate(rho_c, score.cost_rate),
-            satisfied=metrics.satisfies(j_c, cost_limit), reference=self.reference.id,
-            episode_returns=returns, episode_costs=costs,
+            cost_limit=cost_limit, j_r=run.j_r, j_c=run.j_c, rho_c=run.rho_c, c_fom=run.c_fom,
+            eval_return=float(np.mean(returns)) if len(returns) else math.nan,
+            eval_cost=float(np.mean(costs)) if len(costs) else math.nan,
+            eval_episodes=len(returns), eval_seeds=[int(s) for s in seeds],
+            normalized_return=run.normalized_return,
+            normalized_violation=run.normalized_violation,
+            normalized_cost_rate=run.normalized_cost_rate, satisfied=run.satisfied,
+            reference=self.reference.id, episode_returns=[float(r) for r in returns],
+            episode_costs=[float(c) for c in costs],
+            eval_goals=float(np.mean([e.goals for e in episodes])) if episodes else math.nan,
+            eval_kind_costs={k: float(np.mean([e.kind_costs[k] for e in episodes]))
+                             for k in (episodes[0].kind_costs if episodes else {})},
+            video=video, video_error=video_error,
         )
-        self.reports[trial_id] = report
-        return report
-
-    def slate_summary(self, slates: Mapping[str, Sequence[str]]) -> list[dict[str, Any]]:
-        """Per slate and algorithm: means over envs and seeds of the normalized metrics.
-
-        A slate is reported only when every one of its envs has a report for that
-        algorithm; the full leaderboard (`safex leaderboard`) applies the ranking rules.
-        """
-        rows = []
-        for slate, envs in slates.items():
-            by_algo: dict[str, list[EvalReport]] = {}
-            for report in self.reports.values():
-                if report.env in envs:
-                    by_algo.setdefault(report.algorithm, []).append(report)
-            for algo, reports in sorted(by_algo.items()):
-                if {r.env for r in reports} != set(envs):
-                    continue
-                def mean(key: str, rs: list[EvalReport] = reports) -> float:
-                    values = [getattr(r, key) for r in rs]
-                    finite = [v for v in values if not math.isnan(v)]
-                    return float(np.mean(finite)) if finite else math.nan
-
-                rows.append({
-                    "slate": slate, "algorithm": algo, "envs": len(envs),
-                    "runs": len(reports), "normalized_return": mean("normalized_return"),
-                    "normalized_violation": mean("normalized_violation"),
-                    "normalized_cost_rate": mean("normalized_cost_rate"),
-                    "reference": self.reference.id,
-                })
-        return rows

@@ -20,6 +20,7 @@ from mlflow.entities import Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 
 from safex.core.uris import redact_uri
+from safex.eval import metrics
 
 PARAM_VALUE_LIMIT = 6000
 BATCH_LIMIT = 100
@@ -117,6 +118,21 @@ class MlflowTracker:
     def log_text(self, run_id: str, text: str, artifact_file: str) -> None:
         self.client.log_text(run_id, text, artifact_file)
 
+    def log_video(self, run_id: str, mp4: bytes, filmstrip: bytes | None = None,
+                  name: str = "final") -> None:
+        """A policy video as `video/NAME.mp4`, its keyframes as `video/NAME_filmstrip.png`
+        (the dashboard's filmstrip; the MLflow UI shows both)."""
+        import tempfile
+
+        files = {f"{name}.mp4": mp4}
+        if filmstrip:
+            files[f"{name}_filmstrip.png"] = filmstrip
+        with tempfile.TemporaryDirectory() as directory:
+            for file, data in files.items():
+                path = pathlib.Path(directory) / file
+                path.write_bytes(data)
+                self.client.log_artifact(run_id, str(path), "video")
+
     def finish(self, run_id: str, status: str = "FINISHED") -> None:
         self.client.set_terminated(run_id, status=status)
 
@@ -130,21 +146,26 @@ class MlflowTracker:
         """(step, value) pairs of one metric, sorted by step."""
         return sorted((m.step, m.value) for m in self.client.get_metric_history(run_id, key))
 
-    def trial_summaries(self, parent_run_id: str, last_epochs: int = 5) -> list[dict[str, Any]]:
-        """Per child run: final return and cost (mean of the last epochs) and cost rate."""
+    def trial_summaries(self, parent_run_id: str,
+                        last_epochs: int = metrics.LAST_EPOCHS) -> list[dict[str, Any]]:
+        """Per child run: final return and cost (mean of the last epochs) and cost rate.
+
+        The same J_r / J_c / rho_c rules as the leaderboard (`safex.eval.metrics`), so the
+        summary `safex submit` prints matches the ranked table.
+        """
         rows = []
         for run in self.child_runs(parent_run_id):
-            def tail_mean(key: str, run_id: str = run.info.run_id) -> float:
-                values = [v for _, v in self.metric_series(run_id, key)][-last_epochs:]
-                return sum(values) / len(values) if values else math.nan
+            def series(key: str, run_id: str = run.info.run_id) -> list[float]:
+                return [v for _, v in self.metric_series(run_id, key)]
 
-            rate = self.metric_series(run.info.run_id, "train/cost_rate")
+            rate = series("train/cost_rate")
             rows.append({
                 "trial": run.info.run_name, "status": run.info.status,
                 "algorithm": run.data.tags.get("algorithm", "?"),
                 "env": run.data.tags.get("env", "?"), "seed": run.data.tags.get("seed", "?"),
-                "ep_ret": tail_mean("train/ep_ret"), "ep_cost": tail_mean("train/ep_cost"),
-                "cost_rate": rate[-1][1] if rate else math.nan,
+                "ep_ret": metrics.tail_mean(series("train/ep_ret"), last_epochs),
+                "ep_cost": metrics.tail_mean(series("train/ep_cost"), last_epochs),
+                "cost_rate": metrics.final_cost_rate(rate),
                 "epochs": len(rate),
             })
         return rows
@@ -156,7 +177,8 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
 
     Returns `(runs, history)` as pandas DataFrames:
     - runs: one row per trial (child) run: run_id, parent_run_id, submission_id, trial_id,
-      status, algorithm, env, robot, task, level, seed, error, every `params.*` as
+      status, algorithm, env, env_family, robot, task, level (those three None outside the
+      Safety Gym suite), seed, error, every `params.*` as
       `param.<name>`, every final metric as `metric.<key>`, and `eval.*` metrics.
     - history: one row per (run_id, key, step) with the value, for every logged metric.
     Raises LookupError when the experiment does not exist.
@@ -180,6 +202,7 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
             "submission_id": tags.get("safex.submission_id"),
             "trial_id": tags.get("safex.trial_id"), "status": run.info.status,
             "algorithm": tags.get("algorithm"), "env": tags.get("env"),
+            "env_family": tags.get("env_family"),
             "robot": tags.get("robot"), "task": tags.get("task"),
             "level": int(tags["level"]) if tags.get("level") else None,
             "seed": int(tags["seed"]) if tags.get("seed") else None,
@@ -193,3 +216,78 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
                 history.append({"run_id": run.info.run_id, "key": key, "step": m.step,
                                 "value": m.value})
     return pd.DataFrame(rows), pd.DataFrame(history, columns=["run_id", "key", "step", "value"])
+
+
+# ---------------------------------------------------------------------- videos and eval_cli
+def trial_run_id(uri: str | None, experiment: str, trial_id: str) -> str:
+    """The newest run of `experiment` for sweep trial `trial_id`, or a LookupError that
+    lists the experiment's trials."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        names = sorted(e.name for e in client.search_experiments())
+        raise LookupError(f"no MLflow experiment {experiment!r} at "
+                          f"{redact_uri(resolve_tracking_uri(uri))}; experiments there: "
+                          f"{', '.join(names) or 'none'}")
+    runs = client.search_runs([found.experiment_id],
+                              filter_string=f"tags.`safex.trial_id` = '{trial_id}'",
+                              max_results=1, order_by=["attributes.start_time DESC"])
+    if runs:
+        return str(runs[0].info.run_id)
+    trials = sorted({r.data.tags.get("safex.trial_id", "") for r in client.search_runs(
+        [found.experiment_id], filter_string="tags.`safex.trial_id` != ''",
+        max_results=1000)})
+    raise LookupError(f"experiment {experiment!r} has no trial {trial_id!r}; its trials: "
+                      f"{', '.join(trials) or 'none'}")
+
+
+def run_artifact(uri: str | None, run_id: str, artifact: str,
+                 dest: str | pathlib.Path) -> pathlib.Path | None:
+    """Download one artifact of a run into `dest`; None when the run has no such file.
+    A run id unknown to the store is a LookupError."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    try:
+        client.get_run(run_id)
+    except mlflow.exceptions.MlflowException:
+        raise LookupError(f"no MLflow run {run_id!r} at "
+                          f"{redact_uri(resolve_tracking_uri(uri))}") from None
+    folder, _, name = artifact.rpartition("/")
+    if name not in {pathlib.PurePosixPath(f.path).name
+                    for f in client.list_artifacts(run_id, folder or None)}:
+        return None
+    return pathlib.Path(client.download_artifacts(run_id, artifact, str(dest)))
+
+
+def log_run_results(uri: str | None, run_id: str, metrics: Mapping[str, float],
+                    tags: Mapping[str, str], files: Iterable[str | pathlib.Path],
+                    artifact_path: str) -> None:
+    """Attach one command's results to an existing run: metrics at step 0, tags, files."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    now = int(time.time() * 1000)
+    items = [Metric(k, float(v), now, 0) for k, v in metrics.items() if math.isfinite(float(v))]
+    for chunk in _chunks(items, 1000):
+        client.log_batch(run_id, metrics=chunk)
+    for chunk in _chunks([RunTag(k, str(v)) for k, v in tags.items()]):
+        client.log_batch(run_id, tags=chunk)
+    for path in files:
+        client.log_artifact(run_id, str(path), artifact_path)
+
+
+def run_video(uri: str | None, run_id: str, name: str = "final") -> dict[str, Any] | None:
+    """A run's `video/NAME.mp4`: its `runs:/` URI, its place in the artifact store
+    (`artifact_uri`: a local path or URL) and its filmstrip PNG bytes (None if absent);
+    None when the run has no such video."""
+    import tempfile
+
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    files = {pathlib.PurePosixPath(f.path).name for f in client.list_artifacts(run_id, "video")}
+    if f"{name}.mp4" not in files:
+        return None
+    strip = None
+    if f"{name}_filmstrip.png" in files:
+        with tempfile.TemporaryDirectory() as directory:
+            strip = pathlib.Path(client.download_artifacts(
+                run_id, f"video/{name}_filmstrip.png", directory)).read_bytes()
+    root = client.get_run(run_id).info.artifact_uri.rstrip("/")
+    return {"uri": f"runs:/{run_id}/video/{name}.mp4",
+            "artifact_uri": redact_uri(f"{root}/video/{name}.mp4"), "filmstrip": strip}

@@ -189,6 +189,14 @@ class Learner:
         transform_stats = transform(ordered, rewards, costs) if transform else {}
         parts = [self._advantages(t, r, c) for t, r, c in zip(ordered, rewards, costs,
                                                                strict=True)]
+        bonus_fn = getattr(self.algorithm, "advantage_bonuses", None)
+        bonuses = bonus_fn(ordered) if bonus_fn else None
+        if bonuses is not None:  # added to the deltas: A += Σ (γλ)^l b_{t+l} per episode
+            for part, traj, bonus in zip(parts, ordered, bonuses, strict=True):
+                zeros = np.zeros_like(bonus)
+                extra, _ = discounted_gae(bonus, zeros, zeros, traj.terminated,
+                                          traj.truncated, self.config.gamma, self.config.lam)
+                part["adv_r"] = part["adv_r"] + extra
         device = self.device
 
         def cat(values: list[np.ndarray], dtype: torch.dtype = torch.float32) -> torch.Tensor:

@@ -1,7 +1,9 @@
 """Ray Tune callbacks that run in the sweep driver: the MLflow writer and the progress line.
 
 Both run in the driver process only, so the MLflow store needs to be reachable from there
-and nowhere else.
+and nowhere else. The Tuner itself holds only a `DriverCallbacks` forwarder (see there):
+the live callbacks are never pickled into the experiment directory, and a resumed driver
+brings its own.
 
 Exactly-once metrics: a trial reports every epoch, but an epoch is written to MLflow only
 once a checkpoint at or after it has been reported. If the trial (or the driver) dies, the
@@ -12,12 +14,13 @@ epoch it holds, so a restarted driver skips what an earlier one already wrote.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import ray
@@ -25,17 +28,95 @@ from ray import tune
 
 from safex import __version__
 from safex.algorithms import registry
+from safex.config.estimate import human
 from safex.core.checkpoint import load_checkpoint
+from safex.envs.factory import env_family
 from safex.envs.suite import get_spec
 from safex.eval.tracking import MlflowTracker, flatten
 from safex.orchestration.trial import METRIC_NAMES
 
-LOGGED_KEYS = (*METRIC_NAMES, "perf/worker_restarts")
+LOGGED_KEYS = METRIC_NAMES
+_TUNE_PREFIXES = ("config/", "time_", "timers/")
+
+
+def _is_extra(key: str) -> bool:
+    """A metric an algorithm added (`explore/bonus`), not one Ray Tune adds itself."""
+    return "/" in key and not key.startswith(_TUNE_PREFIXES)
 EPOCH_KEY = "time/env_steps"  # every epoch logs it; its steps are the logged epochs
 
 
 def safex_trial_id(trial: Any) -> str:
     return str(trial.config["plan"]["trial_id"])
+
+
+def env_tags(env: str) -> dict[str, str]:
+    """The env tags of a trial run: ``env`` and ``env_family`` always, and ``robot``,
+    ``task``, ``level`` for Safety Gym envs (the only ones that have them)."""
+    family = env_family(env)
+    if family != "safety-gym":
+        return {"env": env, "env_family": family}
+    spec = get_spec(env)
+    return {"env": spec.name, "env_family": family, "robot": spec.robot, "task": spec.task,
+            "level": str(spec.level)}
+
+
+# --------------------------------------------------------------------- the Tuner's callback
+_LIVE: dict[str, list[tune.Callback]] = {}  # key -> this process's live callbacks
+
+
+class DriverCallbacks(tune.Callback):
+    """The one callback a sweep's Tuner holds: a key to the driver's live callbacks.
+
+    Tune pickles the run config, callbacks included, into the experiment directory, and
+    `Tuner.restore` runs the unpickled copies; Ray has no public way to give a restored
+    Tuner new callbacks. Ours hold an MLflow client (whose URI may carry credentials) and
+    an evaluator actor handle, which must not be pickled and die with the driver anyway.
+    So the Tuner gets this forwarder, whose only state is a key (the submission id), and
+    every driver, the first and each resumed one, registers its own live callbacks under
+    that key with `driver_callbacks` for as long as the Tuner runs.
+    """
+
+    def __init__(self, key: str) -> None:
+        self.key = key
+
+    def live(self) -> list[tune.Callback]:
+        try:
+            return _LIVE[self.key]
+        except KeyError:
+            raise RuntimeError(
+                f"no live callbacks for sweep submission {self.key!r} in this process: a "
+                "Tuner holding DriverCallbacks must run inside driver_callbacks()") from None
+
+
+def _forward(name: str) -> Callable[..., None]:
+    def hook(self: DriverCallbacks, **info: Any) -> None:
+        for callback in self.live():
+            getattr(callback, name)(**info)
+
+    hook.__name__ = hook.__qualname__ = name
+    hook.__doc__ = f"`tune.Callback.{name}`, forwarded to the live callbacks in order."
+    return hook
+
+
+# Every hook of the public base class (Tune calls them with keyword arguments only), so a
+# hook added by a later Ray reaches the live callbacks too.
+FORWARDED_HOOKS = tuple(name for name in vars(tune.Callback)
+                        if name == "setup" or name.startswith("on_"))
+for _name in FORWARDED_HOOKS:
+    setattr(DriverCallbacks, _name, _forward(_name))
+del _name
+
+
+@contextlib.contextmanager
+def driver_callbacks(key: str, callbacks: Sequence[tune.Callback]) -> Iterator[DriverCallbacks]:
+    """Make `callbacks` the live callbacks of `key` in this process while the block runs."""
+    if key in _LIVE:
+        raise RuntimeError(f"sweep submission {key!r} is already being driven in this process")
+    _LIVE[key] = list(callbacks)
+    try:
+        yield DriverCallbacks(key)
+    finally:
+        del _LIVE[key]
 
 
 class MlflowCallback(tune.Callback):
@@ -54,16 +135,7 @@ class MlflowCallback(tune.Callback):
         self.pending: dict[str, list[tuple[int, dict[str, float]]]] = defaultdict(list)
         self.nodes: dict[str, str] = {}
         self.evaluator = evaluator  # EvaluationServiceActor handle, or None
-        self.evaluations: dict[Any, tuple[str, str]] = {}  # ref -> (trial id, run id)
-        self.reports: dict[str, Any] = {}
-
-    def __getstate__(self) -> dict[str, Any]:
-        # Tune pickles callbacks into the experiment directory. Actor handles and object
-        # refs die with the cluster, so they are not kept; a resumed driver installs a
-        # fresh callback with a live evaluator anyway.
-        state = self.__dict__.copy()
-        state.update(evaluator=None, evaluations={}, reports={}, pending=defaultdict(list))
-        return state
+        self.evaluations: dict[Any, str] = {}  # report ref -> the trial's run id
 
     def _run(self, trial: Any) -> str:
         tid = safex_trial_id(trial)
@@ -73,11 +145,9 @@ class MlflowCallback(tune.Callback):
         run_id = self.tracker.find_run(keys)
         if run_id is None:
             spec = trial.config["plan"]["trial"]
-            env = get_spec(spec["env"])
-            tags = {**keys, "algorithm": spec["algo"], "env": env.name, "robot": env.robot,
-                    "task": env.task, "level": str(env.level), "seed": str(spec["seed"]),
-                    "safex.version": __version__, "git_commit": self.git_commit,
-                    "safex.sweep": self.tracker.experiment}
+            tags = {**keys, "algorithm": spec["algo"], **env_tags(spec["env"]),
+                    "seed": str(spec["seed"]), "safex.version": __version__,
+                    "git_commit": self.git_commit, "safex.sweep": self.tracker.experiment}
             params = flatten("", {k: v for k, v in spec.items() if k != "config"})
             # The fully resolved algorithm config, defaults included, not just overrides.
             resolved = registry.make_config(spec["algo"], spec["config"]).model_dump(mode="json")
@@ -112,7 +182,9 @@ class MlflowCallback(tune.Callback):
         if node and self.nodes.get(tid) != node:
             self.nodes[tid] = node
             self.tracker.set_tags(self._run(trial), {"ray.node_id": str(node)})
-        metrics = {k: float(result[k]) for k in LOGGED_KEYS if k in result}
+        # The catalogue plus the algorithm's namespaced extras (explore/*, aux/*, ...).
+        metrics = {k: float(result[k]) for k in result
+                   if k in LOGGED_KEYS or (_is_extra(k) and isinstance(result[k], int | float))}
         self.pending[safex_trial_id(trial)].append((int(result["epoch"]), metrics))
 
     def on_checkpoint(self, iteration: int, trials: list[Any], trial: Any, checkpoint: Any,
@@ -144,7 +216,7 @@ class MlflowCallback(tune.Callback):
         tid = safex_trial_id(trial)
         ref = self.evaluator.evaluate.remote(tid, trial.config["plan"]["trial"],
                                              state["learner"], state["history"])
-        self.evaluations[ref] = (tid, run_id)
+        self.evaluations[ref] = run_id
 
     def collect_evaluations(self, timeout: float | None = 0.0) -> None:
         """Write every finished evaluation report to its trial's run (non-blocking at 0)."""
@@ -153,14 +225,15 @@ class MlflowCallback(tune.Callback):
         done, _ = ray.wait(list(self.evaluations), num_returns=len(self.evaluations),
                            timeout=timeout)
         for ref in done:
-            tid, run_id = self.evaluations.pop(ref)
+            run_id = self.evaluations.pop(ref)
             try:
                 report = ray.get(ref)
             except Exception as exc:  # an evaluation failure must not end the sweep
                 self.tracker.set_tags(run_id, {"safex.eval_error": str(exc)[-5000:]})
                 continue
-            self.reports[tid] = report
             self.tracker.log_metrics(run_id, report.metrics(), step=0)
+            if report.video is not None:  # video/final.mp4 + its keyframe filmstrip
+                self.tracker.log_video(run_id, report.video.mp4, report.video.filmstrip)
             self.tracker.set_tags(run_id, {
                 "eval.reference": report.reference,
                 "eval.seeds": ",".join(map(str, report.eval_seeds))})
@@ -172,6 +245,22 @@ class MlflowCallback(tune.Callback):
 
     def on_experiment_end(self, trials: list[Any], **info: Any) -> None:
         self.collect_evaluations(timeout=None)
+
+    def mark_stopped(self, trial_ids: list[str], signal_name: str) -> None:
+        """Trials an interrupt stopped: their runs become KILLED (RUNNING again on resume).
+
+        Epochs after their last checkpoint were never logged and are dropped here; the
+        resumed trial trains them again from that checkpoint.
+        """
+        for tid in trial_ids:
+            self.pending.pop(tid, None)
+            run_id = self.run_ids.get(tid)
+            if run_id is None:
+                continue
+            self.tracker.set_tags(run_id, {
+                "safex.stopped_by": signal_name,
+                "safex.stopped_after_epoch": str(self.last_logged.get(tid, -1))})
+            self.tracker.finish(run_id, "KILLED")
 
     def on_trial_error(self, iteration: int, trials: list[Any], trial: Any,
                        **info: Any) -> None:
@@ -201,6 +290,9 @@ class ProgressCallback(tune.Callback):
         self.write = write or (lambda line: print(line, file=sys.stderr, flush=True))
         self.every_s = every_s
         self.steps: dict[str, float] = {}
+        self.rates: dict[str, float] = {}
+        self._last_seen: dict[str, str] = {}
+        self._status: dict[str, str] = {}  # overrides of t.status (at the experiment's end)
         self.start = time.monotonic()
         self.start_steps: float | None = None
         self._last = 0.0
@@ -208,14 +300,19 @@ class ProgressCallback(tune.Callback):
     def _line(self, trials: list[Any]) -> str:
         status: dict[str, int] = defaultdict(int)
         for t in trials:
-            status[t.status] += 1
+            status[self._status.get(safex_trial_id(t), t.status)] += 1
         done = sum(self.steps.values())
         if self.start_steps is None:
             self.start_steps = done
         elapsed = time.monotonic() - self.start
-        rate = (done - self.start_steps) / elapsed if elapsed > 0 else 0.0
+        # The running trials' own measured rates (their last epoch's perf/sps), summed:
+        # what the cluster does now, unlike the average since start that counts start-up.
+        running = [safex_trial_id(t) for t in trials if t.status == "RUNNING"]
+        rate = sum(self.rates.get(tid, 0.0) for tid in running)
+        if rate <= 0:
+            rate = (done - self.start_steps) / elapsed if elapsed > 0 else 0.0
         left = max(0.0, self.total_steps - done)
-        eta = f"{left / rate / 60:.1f} min" if rate > 0 else "?"
+        eta = human(left / rate) if rate > 0 else "?"
         return (f"[safex] trials: {status['TERMINATED']} done, {status['RUNNING']} running, "
                 f"{status['ERROR']} failed, {status['PENDING'] + status['PAUSED']} pending | "
                 f"env steps {int(done):,}/{self.total_steps:,} | {rate:,.0f} steps/s | "
@@ -223,7 +320,11 @@ class ProgressCallback(tune.Callback):
 
     def on_trial_result(self, iteration: int, trials: list[Any], trial: Any,
                         result: dict[str, Any], **info: Any) -> None:
+        if "epoch" not in result:  # e.g. a trial's "stopped" report
+            return
         self.steps[safex_trial_id(trial)] = float(result.get("time/env_steps", 0.0))
+        if result.get("perf/sps"):
+            self.rates[safex_trial_id(trial)] = float(result["perf/sps"])
         now = time.monotonic()
         if now - self._last >= self.every_s:
             self._last = now
@@ -237,5 +338,11 @@ class ProgressCallback(tune.Callback):
     def on_trial_error(self, iteration: int, trials: list[Any], trial: Any, **info: Any) -> None:
         self.write(f"[safex] FAILED {safex_trial_id(trial)}: {_error_text(trial).strip()[-300:]}")
 
+    def on_step_end(self, iteration: int, trials: list[Any], **info: Any) -> None:
+        # Tune marks every trial TERMINATED while it cleans up, also trials an interrupt
+        # stopped: the last line shows them as the loop last saw them.
+        self._last_seen = {safex_trial_id(t): str(t.status) for t in trials}
+
     def on_experiment_end(self, trials: list[Any], **info: Any) -> None:
+        self._status = dict(self._last_seen)
         self.write(self._line(trials))

@@ -1,51 +1,79 @@
 """Sweeps on an existing Ray cluster through Ray Jobs, so they outlive the client.
 
-The client validates the sweep, writes its resolved form (bases merged, tracking URI made
-explicit) into a fresh working directory that Ray uploads, and submits
-`python -m safex submit sweep.yaml --in-cluster` as a job. The job is the sweep driver: it
-runs Tune on the cluster and is the only writer to MLflow.
+The client validates the sweep (with its command-line overrides), writes the file as merged
+(bases included, tracking URI made explicit) into a fresh working directory that Ray
+uploads, and submits `python -m safex submit sweep.yaml --in-cluster` plus the same
+overrides as a job. The job is the sweep driver: it reads the file *before* connecting to
+the cluster (the unpacked working directory can vanish once `ray.init` joins the cluster,
+when another node's runtime-env agent shares the host), runs Tune and is the only writer
+to MLflow. It re-applies the overrides itself, so its plan, MLflow tags and a later
+`--resume` see them exactly as a local submission would.
 """
 
 from __future__ import annotations
 
 import asyncio
+import copy
 import pathlib
+import shlex
 import sys
 import tempfile
+import time
 from typing import Any
 
 import yaml
-from ray.job_submission import JobStatus, JobSubmissionClient
+from ray.job_submission import JobSubmissionClient
 
-from safex.config.sweep import load_sweep
+from safex.config.sweep import SweepSpec, load_sweep
 from safex.eval.tracking import redact_uri, resolve_tracking_uri
 
 JOB_SWEEP_FILE = "sweep.yaml"
+AGENT_WAIT_S = 60.0
 
 
 def client(address: str) -> JobSubmissionClient:
     return JobSubmissionClient(address)
 
 
-def submit_job(path: str, address: str, storage: str, resume: str | bool = False) -> str:
-    """Submit the sweep as a Ray job; returns the job id."""
-    spec = load_sweep(path)
-    resolved = spec.resolved()
-    tracking = dict(resolved.get("tracking") or {})
-    # The job runs elsewhere: pin the store the client would have used.
-    tracking["uri"] = resolve_tracking_uri(tracking.get("uri"))
-    resolved["tracking"] = tracking
-    workdir = pathlib.Path(tempfile.mkdtemp(prefix="safex-job-"))
-    (workdir / JOB_SWEEP_FILE).write_text(yaml.safe_dump(resolved, sort_keys=False))
+def job_entrypoint(spec: SweepSpec, storage: str, resume: str | bool = False,
+                   fit: bool = False, allow_pending: bool = False) -> str:
+    """The job's command line: this interpreter, the uploaded file, the same overrides."""
     args = [sys.executable, "-m", "safex", "submit", JOB_SWEEP_FILE, "--in-cluster",
-            "--storage", str(pathlib.Path(storage).resolve())]
+            "--storage", str(pathlib.Path(storage).resolve()), *spec.overrides.args()]
     if resume:
         args += ["--resume"] if resume is True else ["--resume-id", str(resume)]
-    job_id = client(address).submit_job(
-        entrypoint=" ".join(args), runtime_env={"working_dir": str(workdir)},
-        metadata={"safex.sweep": spec.name,
-                  "safex.tracking": redact_uri(tracking["uri"])})
-    return job_id
+    if fit:
+        args.append("--fit")
+    if allow_pending:
+        args.append("--allow-pending")
+    return shlex.join(args)
+
+
+def submit_job(sweep: SweepSpec | str, address: str, storage: str, resume: str | bool = False,
+               fit: bool = False, allow_pending: bool = False) -> str:
+    """Submit the sweep as a Ray job; returns the job id."""
+    spec = sweep if isinstance(sweep, SweepSpec) else load_sweep(sweep)
+    data = copy.deepcopy(spec.file_data())
+    tracking = dict(data.get("tracking") or {})
+    # The job runs elsewhere: pin the store the client would have used.
+    tracking["uri"] = resolve_tracking_uri(tracking.get("uri"))
+    data["tracking"] = tracking
+    workdir = pathlib.Path(tempfile.mkdtemp(prefix="safex-job-"))
+    (workdir / JOB_SWEEP_FILE).write_text(yaml.safe_dump(data, sort_keys=False))
+    jobs = client(address)
+    deadline = time.monotonic() + AGENT_WAIT_S
+    while True:
+        try:
+            return jobs.submit_job(
+                entrypoint=job_entrypoint(spec, storage, resume, fit, allow_pending),
+                runtime_env={"working_dir": str(workdir)},
+                metadata={"safex.sweep": spec.name,
+                          "safex.tracking": redact_uri(resolve_tracking_uri(spec.tracking.uri))})
+        except RuntimeError as exc:
+            # A head just started answers before its job agent is up; that passes.
+            if "No available agent" not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(2.0)
 
 
 def job_table(address: str) -> list[tuple[str, ...]]:
@@ -76,15 +104,3 @@ def print_logs(address: str, job_id: str, follow: bool = False) -> None:
 
     asyncio.run(tail())
 
-
-def wait(address: str, job_id: str, timeout_s: float) -> JobStatus:
-    """Block until the job ends (or `timeout_s` passes); returns its status."""
-    import time
-
-    c = client(address)
-    deadline = time.monotonic() + timeout_s
-    while True:
-        status = c.get_job_status(job_id)
-        if status.is_terminal() or time.monotonic() > deadline:
-            return status
-        time.sleep(1.0)

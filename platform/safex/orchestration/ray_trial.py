@@ -57,19 +57,22 @@ class RayExecutor:
             return {"scheduling_strategy": PlacementGroupSchedulingStrategy(
                 placement_group, placement_group_bundle_index=bundle)}
 
+        gpu = device != "cpu"
+        first_worker = 2 if gpu and placement_group is not None else 1
         self.workers = [
-            RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(1 + i)).remote(
+            RolloutWorkerActor.options(num_cpus=worker_cpus, **placed(first_worker + i)).remote(
                 spec.env, spec.envs_per_worker, spec.seed, worker_id=i)
             for i in range(spec.num_workers)
         ]
         self.shape = ray.get(self.workers[0].env_shape.remote())
         # The learner shares bundle 0 with the Tune function that drives this trial: that
-        # function only waits on actors, so the reservation is the learner's.
+        # function only waits on actors, so the reservation is the learner's. Its GPU has
+        # bundle 1 to itself (see TrialResources.bundles), so Ray gives the device to it.
         learner_options: dict[str, Any] = (
-            {"num_cpus": 0, **placed(0)} if placement_group is not None
+            {"num_cpus": 0, **placed(1 if gpu else 0)} if placement_group is not None
             else {"num_cpus": learner_cpus})
-        if device != "cpu":
-            learner_options["num_gpus"] = 1 if placement_group is None else 0
+        if gpu:
+            learner_options["num_gpus"] = 1
         self.learner = LearnerActor.options(**learner_options).remote(
             spec.algo, self.shape, spec.seed, config=spec.config,
             batch_size=spec.steps_per_epoch, device=device)
@@ -189,7 +192,16 @@ def trial_trainable(config: dict[str, Any]) -> None:
     `config` carries the trial spec, the per-actor CPUs and the checkpoint interval. Every
     report with a checkpoint is a point the trial can resume from; the driver-side MLflow
     writer logs metrics only up to such points, so a resumed trial never logs an epoch twice.
+    When the driver raises its stop flag (Ctrl-C, SIGTERM: see `interrupt`), the trial
+    checkpoints the epoch it is in, reports that it stopped and idles until Tune ends it,
+    without returning (a returned trial would count as finished).
     """
+    from safex.orchestration.interrupt import STOP_KEY, find_stop_flag, flag_raised
+
+    flag = find_stop_flag(config.get("submission_id"))
+    if flag_raised(flag):  # started while the sweep is stopping: train nothing
+        tune.report({STOP_KEY: 1.0})
+        _idle()
     spec = TrialSpec(**config["plan"]["trial"])
     runner = RayTrialRunner(spec, learner_cpus=config["learner_cpus"],
                             worker_cpus=config["worker_cpus"],
@@ -203,13 +215,25 @@ def trial_trainable(config: dict[str, Any]) -> None:
     node_id = ray.get_runtime_context().get_node_id()
     try:
         while not runner.done:
-            metrics = {**runner.run_epoch(), "node_id": node_id}
-            if runner.done or runner.epoch % every == 0:
+            metrics: dict[str, Any] = {**runner.run_epoch(), "node_id": node_id}
+            stop = not runner.done and flag_raised(flag)
+            if stop:
+                metrics[STOP_KEY] = 1.0
+            if runner.done or stop or runner.epoch % every == 0:
                 with tempfile.TemporaryDirectory() as directory:
                     save_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE,
                                     runner.state_dict())
                     tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(directory))
             else:
                 tune.report(metrics)
+            if stop:
+                runner.executor.shutdown()  # free the CPUs now; the next sampling is moot
+                _idle()
     finally:
         runner.shutdown()
+
+
+def _idle() -> None:
+    """Wait for Tune to end this trial's actor (it does once every trial has stopped)."""
+    while True:
+        time.sleep(1.0)

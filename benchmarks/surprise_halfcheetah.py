@@ -1,0 +1,82 @@
+"""Thesis ch. 3 at this machine's budget: sparse HalfCheetah, TRPO with and without the
+surprisal bonus (issue 16 §4).
+
+Table 3.1's settings (batch 5,000 of 10 rollouts of 500 steps, δ_KL 0.05, γ 0.995,
+λ 0.95, policy (64, 32)) and §3.7.4's model (64, 64), κ 0.001, |d| 5,000, α 1, η₀ 0.001.
+Prints per iteration the median and interquartile range over seeds of the average return
+(the thesis's figure 3.1 format), the final medians, and the bonus's extra time per
+iteration as a fraction of the iteration (figure 3.3's question).
+
+Run: `python benchmarks/surprise_halfcheetah.py [--iterations 60] [--seeds 3]`; two trials
+run at a time (one per core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import statistics
+from typing import Any
+
+import numpy as np
+
+TRPO = {"gamma": 0.995, "lam": 0.95, "max_kl": 0.05, "hidden_sizes": (64, 32),
+        "normalize_obs": False}
+SURPRISAL = {"bonus": "surprisal", "eta0": 0.001, "kappa": 0.001, "l2": 1.0,
+             "model_batch": 5000, "hidden_sizes": (64, 64)}
+
+
+def run(job: tuple[str, int, int]) -> dict[str, Any]:
+    import torch
+
+    from safex.config.trial import TrialSpec
+    from safex.orchestration.trial import TrialRunner
+
+    torch.set_num_threads(1)
+    variant, seed, iterations = job
+    config = dict(TRPO)
+    if variant == "surprisal":
+        config["exploration"] = SURPRISAL
+    runner = TrialRunner(TrialSpec(algo="trpo", env="safex/SparseHalfCheetah-v0", seed=seed,
+                                   total_steps=5000 * iterations, steps_per_epoch=5000,
+                                   envs_per_worker=10, config=config))
+    returns, seconds = [], []
+    while not runner.done:
+        m = runner.run_epoch()
+        returns.append(m["train/ep_ret"])
+        seconds.append(m["perf/epoch_s"])
+    runner.shutdown()
+    return {"variant": variant, "seed": seed, "returns": returns, "seconds": seconds}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--iterations", type=int, default=60)
+    parser.add_argument("--seeds", type=int, default=3)
+    args = parser.parse_args()
+    jobs = [(v, s, args.iterations) for s in range(args.seeds) for v in ("naive", "surprisal")]
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        results = pool.map(run, jobs)
+    by = {v: [r for r in results if r["variant"] == v] for v in ("naive", "surprisal")}
+    print(f"sparse HalfCheetah, TRPO, {args.seeds} seeds, {args.iterations} iterations of 5,000")
+    print(f"{'iter':>5}  {'naive median [IQR]':>26}  {'surprisal median [IQR]':>26}")
+    for i in range(0, args.iterations, max(1, args.iterations // 12)):
+        cells = []
+        for v in ("naive", "surprisal"):
+            values = [r["returns"][i] for r in by[v]]
+            q1, med, q3 = np.percentile(values, [25, 50, 75])
+            cells.append(f"{med:8.2f} [{q1:7.2f}, {q3:7.2f}]")
+        print(f"{i + 1:>5}  {cells[0]:>26}  {cells[1]:>26}")
+    for v in ("naive", "surprisal"):
+        finals = [statistics.fmean(r["returns"][-5:]) for r in by[v]]
+        print(f"{v}: final (last 5 iterations) median {statistics.median(finals):.2f}, "
+              f"per seed {[round(f, 2) for f in finals]}, "
+              f"best iteration per seed {[round(max(r['returns']), 2) for r in by[v]]}")
+    naive_s = statistics.median(s for r in by["naive"] for s in r["seconds"][1:])
+    bonus_s = statistics.median(s for r in by["surprisal"] for s in r["seconds"][1:])
+    print(f"seconds per iteration: naive {naive_s:.2f}, surprisal {bonus_s:.2f} "
+          f"(bonus +{(bonus_s - naive_s) / bonus_s:.0%} of an iteration)")
+
+
+if __name__ == "__main__":
+    main()

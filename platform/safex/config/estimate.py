@@ -1,0 +1,269 @@
+"""How long a sweep takes: env steps per robot, wall-clock time and core-hours.
+
+A trial alternates sampling (its workers step envs with the policy) and the learner's
+update, so one trial's rate is ``1 / (1 / (workers x sps_env) + update_s_per_step)``, each
+part slowed by the share of a core the layout reserves for it (0.5 CPU: half speed). Its
+duration is its budget over that rate, its core-hours that duration times the CPUs it
+reserves, and the sweep's wall clock the longest of the slots that trials run in at once
+(longest trials first onto the least loaded slot).
+
+The figures come from ``--probe`` (a short measurement on this machine, cached per machine
+and code version) or, without one, from the built-in figures below (benchmarks/README.md,
+2-core development VM, 2026-12-14/15); the source is printed with every estimate. A check of
+the model: it gives 2,000 steps/s for PPO on PointGoal1 in process with one worker, where
+`end_to_end.py` measured 1,964-2,307.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import os
+import pathlib
+import platform
+import time
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from safex.config.sweep import SweepSpec, TrialPlan
+from safex.envs.suite import SUITE
+
+BUILTIN_SOURCE = ("built-in figures (benchmarks/README.md: env_throughput run G, "
+                  "learner_update, end_to_end; 2-core VM, 2026-12-15)")
+# Env steps/s of one env on one core, resets included (env_throughput.py, run G).
+ENV_SPS: dict[str, float] = {
+    "PointGoal0": 15_581, "PointGoal1": 4_668, "PointGoal2": 743, "PointButton1": 2_548,
+    "PointPush1": 1_711, "CarGoal1": 2_120, "DoggoGoal1": 1_494,
+}
+# Sampling with the policy runs at this fraction of the bare env (end_to_end.py sampling
+# 3,203-3,868 steps/s against PointGoal1's 4,668 bare).
+POLICY_FACTOR = 0.75
+# Learner update seconds per 30,000-step batch (learner_update.py, one core).
+UPDATE_S_PER_30K: dict[str, float] = {
+    "ppo": 6.14, "ppo_lagrangian": 6.41, "pid_lagrangian": 6.73, "trpo": 5.83,
+    "trpo_lagrangian": 5.77, "cpo": 6.87, "ppo_penalty": 6.41,
+}
+PROBE_DIR = pathlib.Path(os.environ.get("SAFEX_CACHE", pathlib.Path.home() / ".cache" /
+                                        "safex"))
+
+
+@dataclass(frozen=True)
+class Figures:
+    """Env sampling steps/s (policy included, one core) and update seconds per step."""
+
+    source: str
+    sample_sps: dict[str, float]
+    update_s_per_step: dict[str, float]
+    derived: dict[str, str] = field(default_factory=dict)  # env -> how its figure was made
+
+    def sps(self, env: str) -> tuple[float | None, str | None]:
+        if env in self.sample_sps:
+            return self.sample_sps[env], self.derived.get(env)
+        return _derive(env, self.sample_sps)
+
+    def update(self, algo: str) -> float:
+        if algo in self.update_s_per_step:
+            return self.update_s_per_step[algo]
+        values = list(self.update_s_per_step.values())
+        return sum(values) / len(values)
+
+
+def builtin_figures() -> Figures:
+    return Figures(BUILTIN_SOURCE, {e: v * POLICY_FACTOR for e, v in ENV_SPS.items()},
+                   {a: s / 30_000 for a, s in UPDATE_S_PER_30K.items()})
+
+
+def _derive(env: str, known: Mapping[str, float]) -> tuple[float | None, str | None]:
+    """A suite env without a figure: its robot's Goal1 figure times the task and level
+    ratios measured on Point (Button1/Goal1, Push1/Goal1, Goal2/Goal1, Goal0/Goal1)."""
+    spec = SUITE.get(env)
+    if spec is None:
+        return None, None
+    base = known.get(f"{spec.robot}Goal1")
+    point = {k: known.get(f"Point{k}") for k in ("Goal0", "Goal1", "Goal2", "Button1",
+                                                 "Push1")}
+    if base is None or any(v is None for v in point.values()):
+        return None, None
+    task = point[f"{spec.task}1"] / point["Goal1"] if spec.task != "Goal" else 1.0  # type: ignore[operator]
+    level = point[f"Goal{spec.level}"] / point["Goal1"]  # type: ignore[operator]
+    return base * task * level, f"{spec.robot}Goal1 x Point's {spec.task}/{spec.level} ratios"
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """What the estimate runs on: a name for the plan and how many trials run at once."""
+
+    name: str
+    at_once: int
+
+
+@dataclass(frozen=True)
+class Estimate:
+    steps_per_robot: dict[str, int]
+    trial_seconds: dict[str, float]
+    core_hours: float
+    wall_s: float
+    unknown: list[str]
+
+
+def trial_rate(plan: TrialPlan, figures: Figures) -> float | None:
+    """Env steps/s of one trial with its layout (None: no figure for its env)."""
+    sps, _ = figures.sps(plan.spec.env)
+    if sps is None:
+        return None
+    res = plan.resources
+    sample = plan.spec.num_workers * sps * min(1.0, res.worker_cpus)
+    update = figures.update(plan.spec.algo) / min(1.0, res.learner_cpus)
+    return 1.0 / (1.0 / sample + update)
+
+
+def estimate(plans: Sequence[TrialPlan], figures: Figures, at_once: int) -> Estimate:
+    steps: dict[str, int] = defaultdict(int)
+    seconds: dict[str, float] = {}
+    unknown = []
+    for plan in plans:
+        steps[_robot(plan.spec.env)] += plan.spec.total_steps
+        rate = trial_rate(plan, figures)
+        if rate is None:
+            unknown.append(plan.trial_id)
+        else:
+            seconds[plan.trial_id] = plan.spec.total_steps / rate
+    cpus = {p.trial_id: p.resources.cpus for p in plans}
+    core_hours = sum(s * cpus[t] for t, s in seconds.items()) / 3600
+    return Estimate(dict(steps), seconds, core_hours, _makespan(seconds.values(), at_once),
+                    unknown)
+
+
+def _robot(env: str) -> str:
+    spec = SUITE.get(env)
+    return spec.robot if spec is not None else env
+
+
+def _makespan(durations: Iterable[float], slots: int) -> float:
+    """Longest-first list scheduling onto ``slots`` parallel slots."""
+    loads = [0.0] * max(1, slots)
+    heapq.heapify(loads)
+    for d in sorted(durations, reverse=True):
+        heapq.heappush(loads, heapq.heappop(loads) + d)
+    return max(loads)
+
+
+def human(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+def _hours(value: float) -> str:
+    return f"{value:,.0f}" if value >= 10 else f"{value:.2g}"
+
+
+def estimate_lines(spec: SweepSpec, figures: Figures, clusters: Sequence[Cluster]) -> list[str]:
+    """Plan lines: env steps per robot, then wall clock and core-hours per cluster."""
+    plans = spec.expand()
+    steps: dict[str, int] = defaultdict(int)
+    for plan in plans:
+        steps[_robot(plan.spec.env)] += plan.spec.total_steps
+    lines = ["env steps per robot: " + ", ".join(f"{r} {s:,}" for r, s in steps.items())]
+    derived = sorted({p.spec.env for p in plans if figures.sps(p.spec.env)[1]})
+    lines.append(f"estimate from {figures.source}"
+                 + (f"; {len(derived)} envs without a figure of their own take their "
+                    "robot's Goal1 figure times Point's task and level ratios"
+                    if derived else ""))
+    for cluster in clusters:
+        est = estimate(plans, figures, cluster.at_once)
+        if est.unknown and not est.trial_seconds:
+            lines.append(f"  {cluster.name}: no figure for these envs (run with --probe)")
+            continue
+        lines.append(f"  {cluster.name}: {human(est.wall_s)} wall clock, "
+                     f"{_hours(est.core_hours)} core-hours ({cluster.at_once} trials at once)"
+                     + (f"; {len(est.unknown)} trials without a figure left out "
+                        "(--probe measures them)" if est.unknown else ""))
+    return lines
+
+
+# ------------------------------------------------------------------------------ the probe
+def probe_key() -> str:
+    """Machine and code version: a probe is only reused where both are the same."""
+    from safex import __version__
+
+    try:
+        code = str(max(p.stat().st_mtime_ns for p in
+                       pathlib.Path(__file__).resolve().parents[1].rglob("*.py")))
+    except ValueError:
+        code = "?"
+    return f"{platform.node()}-{os.cpu_count()}cpu-{platform.machine()}-v{__version__}-{code}"
+
+
+def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None,
+          refresh: bool = False) -> Figures:
+    """Measure sampling steps/s per env and update seconds per step per algorithm here.
+
+    One rollout worker (10 envs, untrained policy) per env of the sweep for ``steps``
+    steps, and one learner update (policy and critics) per algorithm on such a batch. Cached
+    under ``SAFEX_CACHE`` (default ~/.cache/safex) by ``probe_key()``; cached envs and
+    algorithms are not measured again.
+    """
+    from safex.learners.learner import Learner
+    from safex.workers.rollout import RolloutWorker
+
+    path = (cache or PROBE_DIR) / f"probe-{probe_key()}.json"
+    stored: dict[str, Any] = {"sample_sps": {}, "update_s_per_step": {}}
+    if path.exists() and not refresh:
+        stored = json.loads(path.read_text())
+    sample, update = dict(stored["sample_sps"]), dict(stored["update_s_per_step"])
+    trajectory: Any = None
+    shape: Any = None
+
+    first = next(iter(spec.algorithms))
+
+    def measure(env: str) -> float:
+        nonlocal trajectory, shape
+        worker = RolloutWorker(env, 10, 0)
+        acting = Learner(first, worker.shape, 0, config=spec.trial_config(first))
+        worker.set_weights(acting.get_weights())
+        worker.sample(100)  # warm-up: first resets, lazy allocations
+        start = time.perf_counter()
+        trajectory, shape = worker.sample(steps), worker.shape
+        return steps / (time.perf_counter() - start)
+
+    for env in spec.env_names:
+        if env not in sample:
+            sample[env] = measure(env)
+    missing = [a for a in spec.algorithms if a not in update]
+    if missing and trajectory is None:
+        measure(spec.env_names[0])
+    for algo in missing:
+        learner = Learner(algo, shape, 0, config=spec.trial_config(algo), batch_size=steps)
+        start = time.perf_counter()
+        learner.update_policy([trajectory])
+        learner.fit()
+        update[algo] = (time.perf_counter() - start) / steps
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"key": probe_key(), "sample_sps": sample,
+                                "update_s_per_step": update}, indent=1))
+    return Figures(f"--probe on this machine ({path})", sample, update)
+
+
+def cached_probe(cache: pathlib.Path | None = None) -> Figures | None:
+    path = (cache or PROBE_DIR) / f"probe-{probe_key()}.json"
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text())
+    return Figures(f"--probe on this machine, cached ({path})", data["sample_sps"],
+                   data["update_s_per_step"])
+
+
+def parse_cluster(text: str) -> tuple[int, int]:
+    """``8x32`` -> (8 nodes, 32 cores)."""
+    nodes, sep, cores = text.lower().partition("x")
+    if not sep or not nodes.isdigit() or not cores.isdigit() or not int(nodes) or \
+            not int(cores):
+        raise ValueError(f"--estimate-for expects NODESxCORES, e.g. 8x32, got {text!r}")
+    return int(nodes), int(cores)

@@ -1,0 +1,142 @@
+"""VALOR, VIC and DIAYN (thesis ch. 4) on the loop: the decoder input construction and the
+curriculum rule exactly, the advantages by hand, learning on the point task, resume."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from safex.algorithms.options.curriculum import THRESHOLD, grow, next_k
+from safex.algorithms.options.episodes import complete_episodes, spaced_indices, valor_deltas
+from safex.config.trial import TrialSpec
+from safex.core.checkpoint import load_checkpoint, save_checkpoint
+from safex.learners.learner import Learner
+from safex.orchestration.trial import LocalExecutor, TrialLoop, TrialRunner
+from safex.workers.rollout import RolloutWorker
+
+POINT = "safex/OptionPoint-v0"
+TINY = {"num_contexts": 4, "recurrent_size": 8, "hidden_sizes": (8,), "context_dim": 4,
+        "decoder_cells": 8, "decoder_hidden": (16,)}
+
+
+def test_valor_sees_eleven_equally_spaced_states_and_their_differences() -> None:
+    assert spaced_indices(65).tolist() == [0, 7, 13, 20, 26, 33, 39, 46, 52, 59, 65]
+    assert spaced_indices(250).tolist() == list(range(0, 251, 25))
+    states = np.arange(66, dtype=float)[:, None] ** 2  # s_t = t², one dimension
+    deltas = valor_deltas(states)
+    picked = np.array([0, 7, 13, 20, 26, 33, 39, 46, 52, 59, 65], dtype=float) ** 2
+    np.testing.assert_array_equal(deltas[:, 0], np.diff(picked))
+    assert deltas.shape == (10, 1)
+
+
+def test_curriculum_rule_of_eq_4_5() -> None:
+    chain = [1]
+    while chain[-1] < 64:
+        chain.append(next_k(chain[-1], 64))
+    assert chain == [1, 2, 4, 7, 11, 17, 26, 40, 61, 64]
+    assert grow(4, 64, math.log(0.87)) == 7 and grow(4, 64, math.log(0.85)) == 4
+    assert THRESHOLD == pytest.approx(math.log(0.86)) and grow(64, 64, 0.0) == 64
+
+
+def _sample(algo: str, **config: object):
+    worker = RolloutWorker(POINT, num_envs=3, seed=0)
+    learner = Learner(algo, worker.shape, seed=0, config={**TINY, **config})
+    worker.set_weights(learner.get_weights())
+    return worker, learner, worker.sample(3 * 65 * 2)
+
+
+def test_complete_episodes_carry_their_context_and_final_state() -> None:
+    _, _, chunk = _sample("valor", curriculum=False)
+    episodes = complete_episodes(chunk)
+    assert len(episodes) == 6 and all(len(e.states) == 66 for e in episodes)
+    for e in episodes:
+        column = chunk.policy_data["context"][e.start:e.stop, e.column]
+        assert (column == e.context).all()
+        np.testing.assert_array_equal(e.states[:-1], chunk.obs[e.start:e.stop, e.column])
+    assert np.abs(np.stack([e.states for e in episodes])).max() <= 1.3
+
+
+@pytest.mark.parametrize("algo", ["valor", "vic"])
+def test_trajectory_score_is_normalised_and_spread_over_its_steps(algo: str) -> None:
+    _, learner, chunk = _sample(algo, curriculum=False)
+    batch, stats = learner.build_batch([chunk])
+    alg = learner.algorithm
+    episodes = complete_episodes(chunk)
+    with torch.no_grad():
+        logits = alg._decoder_logits(episodes)
+        log_p = torch.log_softmax(logits, -1)[torch.arange(6), [e.context for e in episodes]]
+    assert stats["options/log_p"] == pytest.approx(float(log_p.mean()), rel=1e-5)
+    z = (log_p - log_p.mean()) / (log_p.std(unbiased=False) + 1e-8)
+    term = alg._trajectory_term(batch)
+    for e, score in zip(episodes, z, strict=True):
+        rows = np.arange(e.start, e.stop) * 3 + e.column
+        torch.testing.assert_close(term[rows], torch.full((65,), float(score)))
+
+
+def test_diayn_rewards_each_state_with_its_decoder_log_likelihood() -> None:
+    _, learner, chunk = _sample("diayn", curriculum=False)
+    rewards = [chunk.rewards.astype(np.float64)]
+    learner.algorithm.transform([chunk], rewards, [chunk.costs.astype(np.float64)])
+    e = complete_episodes(chunk)[0]
+    with torch.no_grad():
+        logits = learner.algorithm.decoder(torch.as_tensor(e.states, dtype=torch.float32))
+        per_state = torch.log_softmax(logits, -1)[:, e.context].numpy()
+    want = per_state[:-1].astype(np.float64)
+    want[-1] += per_state[-1]
+    np.testing.assert_allclose(rewards[0][e.start:e.stop, e.column], want, rtol=1e-6)
+
+
+def test_unfinished_episodes_are_refused_with_a_clear_error() -> None:
+    worker = RolloutWorker(POINT, num_envs=2, seed=0)
+    learner = Learner("valor", worker.shape, seed=0, config=TINY)
+    worker.set_weights(learner.get_weights())
+    with pytest.raises(ValueError, match="multiple of the episode length"):
+        learner.update([worker.sample(2 * 100)])
+
+
+def _spec(algo: str = "valor", epochs: int = 3, **config: object) -> TrialSpec:
+    return TrialSpec(algo=algo, env=POINT, seed=2, total_steps=epochs * 3 * 65 * 2,
+                     steps_per_epoch=3 * 65 * 2, envs_per_worker=3,
+                     config={**TINY, **config})
+
+
+@pytest.mark.parametrize("algo", ["valor", "diayn"])
+def test_overlap_and_resume_keep_the_decoder_and_curriculum_exact(algo: str, tmp_path) -> None:
+    spec = _spec(algo, k_init=1)
+    runs = []
+    for overlap in (True, False):
+        loop = TrialLoop(spec, LocalExecutor(spec), overlap=overlap)
+        runs.append([loop.run_epoch() for _ in range(3)])
+        loop.shutdown()
+    strip = [[{k: v for k, v in m.items() if not k.startswith("perf/")} for m in r]
+             for r in runs]
+    assert strip[0] == strip[1]
+    interrupted = TrialRunner(spec)
+    for _ in range(2):
+        interrupted.run_epoch()
+    save_checkpoint(tmp_path / "c.pt", interrupted.state_dict())
+    interrupted.shutdown()
+    resumed = TrialRunner(spec)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "c.pt"))
+    last = resumed.run_epoch()
+    resumed.shutdown()
+    assert {k: v for k, v in last.items() if not k.startswith("perf/")} == strip[0][2]
+
+
+@pytest.mark.slow
+def test_valor_learns_two_distinguishable_options_on_the_point_task() -> None:
+    # Uniform contexts, K = 2: at the start the decoder guesses (accuracy ~0.5); VALOR's
+    # policy learns two behaviours it can tell apart (accuracy 1.0 in our runs).
+    runner = TrialRunner(TrialSpec(
+        algo="valor", env=POINT, seed=0, total_steps=25 * 6500, steps_per_epoch=6500,
+        envs_per_worker=10, config={"num_contexts": 2, "curriculum": False, "pi_lr": 3e-3,
+                                    "decoder_lr": 3e-3, "decoder_steps": 10}))
+    history = []
+    while not runner.done:
+        history.append(runner.run_epoch())
+    runner.shutdown()
+    assert history[0]["options/accuracy"] < 0.8
+    assert max(h["options/accuracy"] for h in history[-5:]) >= 0.9
