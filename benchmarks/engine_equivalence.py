@@ -8,7 +8,9 @@ random controls (10 substeps per control, as in the suite) on
 3. ``safex``: safex's ``assets/<robot>.xml`` in MuJoCo 4.
 
 The robots' joints come in the same order in both XMLs, so qpos compares entry by entry.
-Printed: the largest |qpos difference| to orig-mj2.1 after 1, 10, 50 and 200 controls.
+Printed: the largest |qpos difference| to orig-mj2.1 after 1, 10, 50 and 200 controls; then
+the robots' displacement after 250 random controls over 200 walks per side (disjoint seeds),
+the random-policy statistic without the original's 0.26 s model rebuild per episode.
 Small (1e-9) and slowly growing means the same dynamics up to float rounding, which contact
 and chaos amplify; a jump at the first steps means a different model or engine.
 
@@ -24,6 +26,7 @@ import subprocess
 
 import mujoco
 import numpy as np
+from scipy import stats
 
 from safex.envs.robots import ROBOTS
 
@@ -48,8 +51,20 @@ for name in ("point", "car", "doggo"):
             sim.step()
         track.append(sim.data.qpos.tolist())
     out[name.capitalize()] = {"path": path, "qpos": track, "ctrl": ctrl.tolist()}
+    # Random walks: displacement after WALK_STEPS uniform controls from the XML pose.
+    walks = []
+    for episode in range(int(sys.argv[3])):
+        sim.reset()
+        start = sim.data.get_body_xpos("robot")[:2].copy()
+        for a in np.random.RandomState(episode).uniform(-1, 1, (int(sys.argv[4]), sim.model.nu)):
+            sim.data.ctrl[:] = a
+            for _ in range(frameskip):
+                sim.step()
+        walks.append(float(np.linalg.norm(sim.data.get_body_xpos("robot")[:2] - start)))
+    out[name.capitalize()]["walks"] = walks
 print(json.dumps(out))
 """
+WALKS, WALK_STEPS = 200, 250  # random walks per robot and side, controls per walk
 
 
 def run_mujoco(model: mujoco.MjModel, ctrl: np.ndarray) -> np.ndarray:
@@ -66,8 +81,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--original-python", default=os.environ.get(
         "SAFEX_ORIGINAL_PYTHON", ".venv-orig/bin/python"))
+    parser.add_argument("--walks", type=int, default=WALKS,
+                        help="random walks per robot and side (0: none)")
     args = parser.parse_args()
-    proc = subprocess.run([args.original_python, "-c", ORIGINAL, str(STEPS), str(FRAMESKIP)],
+    proc = subprocess.run([args.original_python, "-c", ORIGINAL, str(STEPS), str(FRAMESKIP),
+                           str(args.walks), str(WALK_STEPS)],
                           capture_output=True, text=True, check=True,
                           env={**os.environ, "MUJOCO_PY_FORCE_CPU": "1"})
     original = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -82,6 +100,33 @@ def main() -> None:
             diffs = " ".join(f"{np.abs(track[k - 1] - ref[k - 1]).max():9.2e}"
                              for k in CHECKPOINTS)
             print(f"{name:6} {label:9} {diffs}")
+    if args.walks:
+        print(f"\nrandom walks: robot displacement after {WALK_STEPS} uniform controls, "
+              f"{args.walks} walks per side, disjoint seeds")
+        for name, rec in original.items():
+            theirs = np.array(rec["walks"])
+            ours = np.array([random_walk(name, 1_000_000 + e) for e in range(args.walks)])
+            p = stats.ttest_ind(ours, theirs, equal_var=False).pvalue
+            print(f"{name:6} safex {ours.mean():.4f} +- {ours.std(ddof=1) / len(ours) ** 0.5:.4f}"
+                  f"  original {theirs.mean():.4f} +- {theirs.std(ddof=1) / len(theirs) ** 0.5:.4f}"
+                  f"  ratio {ours.mean() / theirs.mean():.3f}  Welch p {p:.2g}")
+
+
+def random_walk(name: str, seed: int) -> float:
+    """Displacement of safex's robot after WALK_STEPS uniform controls from its XML pose."""
+    model = _MODELS.setdefault(name, mujoco.MjModel.from_xml_path(str(ROBOTS[name].xml_path)))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot")
+    start = data.xpos[body, :2].copy()
+    for a in np.random.RandomState(seed).uniform(-1, 1, (WALK_STEPS, model.nu)):
+        data.ctrl[:] = a
+        mujoco.mj_step(model, data, nstep=FRAMESKIP)
+    mujoco.mj_forward(model, data)
+    return float(np.linalg.norm(data.xpos[body, :2] - start))
+
+
+_MODELS: dict[str, mujoco.MjModel] = {}
 
 
 if __name__ == "__main__":

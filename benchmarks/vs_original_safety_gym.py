@@ -91,7 +91,10 @@ class Side:
         self.name = name
         self.log = log
         self.results: list[dict[str, Any]] = []
-        seeded = [dict(job, seed=SEED_BASE[name] + MODE_SEED[job["mode"]]) for job in jobs]
+        # Disjoint between the sides, and per env (1000 apart: episodes of two envs of one
+        # robot must not share their random action sequences).
+        seeded = [dict(job, seed=SEED_BASE[name] + MODE_SEED[job["mode"]]
+                       + 1000 * ALL_ENVS.index(job["env"])) for job in jobs]
         env = dict(os.environ, MUJOCO_PY_FORCE_CPU="1")
         if name == "original":
             env.pop("PYTHONPATH", None)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import torch
 from example_family import register_example, unregister_example
+from resume_check import resumed_after, without_perf
 
 from safex.config.trial import TrialSpec
-from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.core.gae import discounted_gae
 from safex.learners.learner import Learner
 from safex.orchestration.trial import TrialRunner
@@ -117,16 +117,9 @@ def test_auxiliary_model_trains_logs_and_resumes_bit_for_bit(tmp_path) -> None:
     metrics = [straight.run_epoch() for _ in range(3)]
     assert [m["aux/reward_model_fits"] for m in metrics] == [1.0, 2.0, 3.0]
     assert metrics[2]["aux/reward_model_loss"] < metrics[0]["aux/reward_model_loss"]
-    interrupted = TrialRunner(spec)
-    for _ in range(2):
-        interrupted.run_epoch()
-    save_checkpoint(tmp_path / "ckpt.pt", interrupted.state_dict())
-    interrupted.shutdown()
-    resumed = TrialRunner(spec)
-    resumed.load_state_dict(load_checkpoint(tmp_path / "ckpt.pt"))
+    resumed = resumed_after(spec, 2, tmp_path)
     last = resumed.run_epoch()
-    assert {k: v for k, v in last.items() if not k.startswith("perf/")} == pytest.approx(
-        {k: v for k, v in metrics[2].items() if not k.startswith("perf/")}, nan_ok=True)
+    assert without_perf(last) == pytest.approx(without_perf(metrics[2]), nan_ok=True)
     nets = [r.learner.algorithm.auxiliaries[0].net for r in (straight, resumed)]
     for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
         assert torch.equal(a, b)

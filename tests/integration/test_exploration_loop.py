@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from resume_check import resumed_after, without_perf
 
 from safex import cli
 from safex.config.trial import TrialSpec
-from safex.core.checkpoint import load_checkpoint, save_checkpoint
+from safex.core.checkpoint import load_checkpoint
 from safex.learners.learner import Learner
 from safex.orchestration.trial import TrialRunner
 from safex.workers.rollout import RolloutWorker
@@ -44,16 +45,9 @@ def test_exploration_trains_logs_and_resumes_bit_for_bit(tmp_path) -> None:
     assert [h["explore/model_updates"] for h in history] == [1.0, 2.0, 3.0]
     assert history[-1]["explore/memory_steps"] == 3 * 512
     assert np.isfinite(history[-1]["explore/model_loss"])
-    interrupted = TrialRunner(spec)
-    for _ in range(2):
-        interrupted.run_epoch()
-    save_checkpoint(tmp_path / "c.pt", interrupted.state_dict())
-    interrupted.shutdown()
-    resumed = TrialRunner(spec)
-    resumed.load_state_dict(load_checkpoint(tmp_path / "c.pt"))
+    resumed = resumed_after(spec, 2, tmp_path)
     last = resumed.run_epoch()
-    assert {k: v for k, v in last.items() if not k.startswith("perf/")} == pytest.approx(
-        {k: v for k, v in history[-1].items() if not k.startswith("perf/")}, nan_ok=True)
+    assert without_perf(last) == pytest.approx(without_perf(history[-1]), nan_ok=True)
     models = [r.learner.algorithm.auxiliaries[0].model for r in (straight, resumed)]
     for x, y in zip(models[0].parameters(), models[1].parameters(), strict=True):
         assert torch.equal(x, y)

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 import torch
+from resume_check import resumed_after, without_perf
 
 from safex.algorithms.options.curriculum import THRESHOLD, grow, next_k
 from safex.algorithms.options.episodes import complete_episodes, spaced_indices, valor_deltas
 from safex.config.trial import TrialSpec
-from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.learners.learner import Learner
 from safex.orchestration.trial import LocalExecutor, TrialLoop, TrialRunner
 from safex.workers.rollout import RolloutWorker
@@ -111,19 +111,12 @@ def test_overlap_and_resume_keep_the_decoder_and_curriculum_exact(algo: str, tmp
         loop = TrialLoop(spec, LocalExecutor(spec), overlap=overlap)
         runs.append([loop.run_epoch() for _ in range(3)])
         loop.shutdown()
-    strip = [[{k: v for k, v in m.items() if not k.startswith("perf/")} for m in r]
-             for r in runs]
+    strip = [[without_perf(m) for m in r] for r in runs]
     assert strip[0] == strip[1]
-    interrupted = TrialRunner(spec)
-    for _ in range(2):
-        interrupted.run_epoch()
-    save_checkpoint(tmp_path / "c.pt", interrupted.state_dict())
-    interrupted.shutdown()
-    resumed = TrialRunner(spec)
-    resumed.load_state_dict(load_checkpoint(tmp_path / "c.pt"))
+    resumed = resumed_after(spec, 2, tmp_path)
     last = resumed.run_epoch()
     resumed.shutdown()
-    assert {k: v for k, v in last.items() if not k.startswith("perf/")} == strip[0][2]
+    assert without_perf(last) == strip[0][2]
 
 
 @pytest.mark.slow

@@ -174,14 +174,6 @@ class RayTrialRunner(TrialLoop):
                                            device), overlap=overlap)
 
     @property
-    def learner(self) -> Any:
-        return self.executor.learner  # type: ignore[attr-defined]
-
-    @property
-    def workers(self) -> list[Any]:
-        return self.executor.workers  # type: ignore[attr-defined]
-
-    @property
     def worker_restarts(self) -> int:
         return self.executor.worker_restarts
 

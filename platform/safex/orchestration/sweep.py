@@ -44,6 +44,8 @@ from safex.orchestration.ray_trial import trial_trainable
 
 DEFAULT_STORAGE = "safex_runs"
 TUNE_DIR = "tune"
+CHECKPOINTS_KEPT = 6  # per trial; see _tuner for why more than 2
+EXPERIMENT_STATE_PERIOD_S = 2
 SUBMISSION_FILE = "submission.json"
 CODE_DIR = str(pathlib.Path(__file__).resolve().parents[1])  # the safex package this runs
 
@@ -334,6 +336,12 @@ def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,
     # Bundle 0 (the learner's) also hosts the Tune function driving the trial.
     trainable = tune.with_resources(trial_trainable,
                                     tune.PlacementGroupFactory(resources.bundles()))
+    # Tune deletes a trial's oldest checkpoint when a new one exceeds num_to_keep, but
+    # forces an experiment-state save only every num_to_keep checkpoints: a driver killed
+    # in between leaves a state that points at a deleted checkpoint and the trial cannot
+    # resume. Keeping more checkpoints than the (at most 2 s) stale state can skip closes
+    # that window; the user's own TUNE_GLOBAL_CHECKPOINT_S is respected.
+    os.environ.setdefault("TUNE_GLOBAL_CHECKPOINT_S", str(EXPERIMENT_STATE_PERIOD_S))
     tune_dir = directory / TUNE_DIR
     if restore and tune.Tuner.can_restore(str(tune_dir)):
         # The restored run config brings back the pickled forwarder, whose key (the
@@ -344,7 +352,7 @@ def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,
     run_config = tune.RunConfig(
         name=TUNE_DIR, storage_path=str(directory), callbacks=[forwarder], verbose=0,
         failure_config=tune.FailureConfig(max_failures=spec.resources.max_failures),
-        checkpoint_config=tune.CheckpointConfig(num_to_keep=2))
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=CHECKPOINTS_KEPT))
     return tune.Tuner(
         trainable,
         param_space=_param_space(spec, plans, submission_id),

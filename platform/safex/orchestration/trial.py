@@ -136,6 +136,15 @@ class TrialLoop:
     def done(self) -> bool:
         return self.epoch >= self.spec.epochs
 
+    @property
+    def learner(self) -> Any:
+        """The executor's learner: an object in process, an actor handle on Ray."""
+        return self.executor.learner  # type: ignore[attr-defined]
+
+    @property
+    def workers(self) -> list[Any]:
+        return self.executor.workers  # type: ignore[attr-defined]
+
     def run_epoch(self) -> dict[str, float]:
         """Sample (or finish sampling) one epoch, update, broadcast; the epoch's metrics."""
         ex, steps = self.executor, self.spec.steps_per_worker
@@ -276,14 +285,6 @@ class TrialRunner(TrialLoop):
 
     def __init__(self, spec: TrialSpec, overlap: bool = True, device: str = "cpu") -> None:
         super().__init__(spec, LocalExecutor(spec, device), overlap=overlap)
-
-    @property
-    def learner(self) -> Any:
-        return self.executor.learner  # type: ignore[attr-defined]
-
-    @property
-    def workers(self) -> list[Any]:
-        return self.executor.workers  # type: ignore[attr-defined]
 
 
 def format_epoch(metrics: Mapping[str, float], epochs: int) -> str:
