@@ -26,6 +26,7 @@ import time
 import mujoco
 import numpy as np
 
+from env_throughput import stepping_rate  # benchmarks/ is on sys.path when run
 from safex.envs.cpo import CPO_TASKS
 from safex.envs.cpo.make import make_cpo_env
 from safex.envs.vector import SafexVectorEnv
@@ -39,13 +40,7 @@ def _actions(env, steps: int, seed: int) -> np.ndarray:
 def env_steps_per_s(name: str, steps: int, seed: int) -> float:
     env = make_cpo_env(name)
     env.reset(seed=seed)
-    actions = _actions(env, steps, seed)
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    return stepping_rate(env, _actions(env, steps, seed))
 
 
 def ceiling_steps_per_s(name: str, steps: int, seed: int) -> float:

@@ -34,16 +34,21 @@ DEFAULT_ENVS = ("PointGoal0", "PointGoal1", "PointGoal2", "PointButton1", "Point
                 "CarGoal1", "DoggoGoal1")
 
 
-def env_steps_per_s(name: str, steps: int, seed: int) -> float:
-    env = make(name)
-    env.reset(seed=seed)
-    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, env.model.nu))
+def stepping_rate(env, actions: np.ndarray) -> float:
+    """Steps/s of `env` (already reset) through `actions`, resets included."""
     start = time.perf_counter()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    return steps / (time.perf_counter() - start)
+    return len(actions) / (time.perf_counter() - start)
+
+
+def env_steps_per_s(name: str, steps: int, seed: int) -> float:
+    env = make(name)
+    env.reset(seed=seed)
+    return stepping_rate(env, np.random.default_rng(seed).uniform(-1, 1, size=(steps,
+                                                                             env.model.nu)))
 
 
 def reset_seconds(name: str, resets: int, seed: int) -> float:

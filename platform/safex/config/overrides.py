@@ -249,14 +249,7 @@ def _apply_only(data: dict[str, Any], locs: Locations,
                 chosen = validation.expand_env_names(wanted["env"])
             except UnknownEnvError as exc:
                 return [*out, Problem(source, None, ("envs",), str(exc))]
-            missing = [e for e in chosen if e not in have]
-            if missing:
-                out.append(Problem(source, None, ("envs",),
-                                   f"not in this sweep: {', '.join(missing)}; its envs: "
-                                   f"{', '.join(have)}"))
-            else:
-                data["envs"] = [e for e in have if e in chosen]
-                _relocate(locs, ("envs",), data["envs"], source)
+            out += _keep_chosen(data, locs, "envs", have, chosen, source)
     if "seed" in wanted:
         source = f"--only seed={','.join(wanted['seed'])}"
         seeds = data.get("seeds")
@@ -264,16 +257,22 @@ def _apply_only(data: dict[str, Any], locs: Locations,
         if not all(s.lstrip("-").isdigit() for s in wanted["seed"]):
             out.append(Problem(source, None, ("seeds",), "seeds are integers"))
         elif isinstance(have_seeds, list):
-            chosen_seeds = [int(s) for s in wanted["seed"]]
-            missing_seeds = [s for s in chosen_seeds if s not in have_seeds]
-            if missing_seeds:
-                out.append(Problem(source, None, ("seeds",),
-                                   f"not in this sweep: {', '.join(map(str, missing_seeds))}; "
-                                   f"its seeds: {', '.join(map(str, have_seeds))}"))
-            else:
-                data["seeds"] = [s for s in have_seeds if s in chosen_seeds]
-                _relocate(locs, ("seeds",), data["seeds"], source)
+            out += _keep_chosen(data, locs, "seeds", have_seeds,
+                                [int(s) for s in wanted["seed"]], source)
     return out
+
+
+def _keep_chosen(data: dict[str, Any], locs: Locations, key: str, have: list[Any],
+                 chosen: list[Any], source: str) -> list[Problem]:
+    """`data[key]` narrowed to `chosen` (in the sweep's order), or the values it lacks."""
+    missing = [v for v in chosen if v not in have]
+    if missing:
+        return [Problem(source, None, (key,),
+                        f"not in this sweep: {', '.join(map(str, missing))}; its {key}: "
+                        f"{', '.join(map(str, have))}")]
+    data[key] = [v for v in have if v in chosen]
+    _relocate(locs, (key,), data[key], source)
+    return []
 
 
 def _drop_grid_keys(data: dict[str, Any], locs: Locations) -> None:

@@ -24,6 +24,7 @@ from safex.envs import costs
 from safex.envs.layout import LayoutError, placements, resample_goal, sample_layout
 from safex.envs.lidar import PseudoLidar
 from safex.envs.observation import ObservationBuilder
+from safex.envs.physics import physics_state, restore_physics
 from safex.envs.render import (
     DEFAULT_HEIGHT,
     DEFAULT_WIDTH,
@@ -187,11 +188,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def get_state(self) -> dict[str, Any]:
         """Full simulator and episode state (plain values), for bit-identical resumption."""
-        sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
-        physics = np.empty(mujoco.mj_stateSize(self.model, sig))
-        mujoco.mj_getState(self.model, self.data, physics, sig)
         return {
-            "physics": physics,
+            "physics": physics_state(self.model, self.data),
             "rng": self.np_random.bit_generator.state,
             "steps": self._steps,
             "timer": self._timer,
@@ -204,9 +202,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore `get_state()`; the next step continues exactly where that one left off."""
-        sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
-        mujoco.mj_setState(self.model, self.data, np.asarray(state["physics"]), sig)
-        mujoco.mj_forward(self.model, self.data)
+        restore_physics(self.model, self.data, state["physics"])
         self.np_random.bit_generator.state = state["rng"]
         self._steps, self._timer = int(state["steps"]), int(state["timer"])
         self._goal_button = int(state["goal_button"])

@@ -172,6 +172,17 @@ class MlflowTracker:
 
 
 # ---------------------------------------------------------------------- read-only views
+def _experiment(client: MlflowClient, experiment: str, uri: str | None) -> Any:
+    """The named experiment, or a LookupError listing the ones the store has."""
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        names = sorted(e.name for e in client.search_experiments())
+        raise LookupError(f"no MLflow experiment {experiment!r} at "
+                          f"{redact_uri(resolve_tracking_uri(uri))}; experiments there: "
+                          f"{', '.join(names) or 'none'}")
+    return found
+
+
 def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
     """Tidy tables of one experiment's trial runs, for reports (leaderboard, dashboard).
 
@@ -186,12 +197,7 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
     import pandas as pd
 
     client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
-    found = client.get_experiment_by_name(experiment)
-    if found is None:
-        names = sorted(e.name for e in client.search_experiments())
-        raise LookupError(f"no MLflow experiment {experiment!r} at "
-                          f"{redact_uri(resolve_tracking_uri(uri))}; experiments there: "
-                          f"{', '.join(names) or 'none'}")
+    found = _experiment(client, experiment, uri)
     runs = client.search_runs([found.experiment_id], filter_string="tags.`safex.trial_id` != ''",
                               max_results=50_000)
     rows, history = [], []
@@ -223,12 +229,7 @@ def trial_run_id(uri: str | None, experiment: str, trial_id: str) -> str:
     """The newest run of `experiment` for sweep trial `trial_id`, or a LookupError that
     lists the experiment's trials."""
     client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
-    found = client.get_experiment_by_name(experiment)
-    if found is None:
-        names = sorted(e.name for e in client.search_experiments())
-        raise LookupError(f"no MLflow experiment {experiment!r} at "
-                          f"{redact_uri(resolve_tracking_uri(uri))}; experiments there: "
-                          f"{', '.join(names) or 'none'}")
+    found = _experiment(client, experiment, uri)
     runs = client.search_runs([found.experiment_id],
                               filter_string=f"tags.`safex.trial_id` = '{trial_id}'",
                               max_results=1, order_by=["attributes.start_time DESC"])

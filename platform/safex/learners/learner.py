@@ -92,7 +92,7 @@ class Learner:
         self.obs_stats = RunningMeanStd(shape.obs_dim)
         self.version = 0
         self.epoch = 0
-        self._pending: tuple[Batch, list[Trajectory], dict[str, float]] | None = None
+        self._pending: tuple[Batch, dict[str, float]] | None = None
 
     # ------------------------------------------------------------------ weights
     def get_weights(self) -> dict[str, Any]:
@@ -249,13 +249,13 @@ class Learner:
         for traj in batch.chunks:
             self.obs_stats.update(traj.obs.reshape(-1, self.shape.obs_dim))
         self.version += 1
-        self._pending = (batch, list(batch.chunks), {**stats, **raw})
+        self._pending = (batch, {**stats, **raw})
 
     def fit(self) -> UpdateStats:
         """Phase 2: critics and auxiliary models on the batch of `update_policy`."""
         if self._pending is None:
             raise RuntimeError("fit() needs a preceding update_policy()")
-        batch, _, raw = self._pending
+        batch, raw = self._pending
         try:
             if hasattr(self.algorithm, "update_policy"):
                 raw.update(self.algorithm.fit(batch))
@@ -304,7 +304,8 @@ class Learner:
         if state["algo"] != self.algo_key:
             raise ValueError(f"checkpoint is for {state['algo']!r}, not {self.algo_key!r}")
         self.models.load_state_dict(state["models"])
-        self.algorithm.load_state_dict(_to_device(state["algorithm"], self.device))
+        # Optimizer.load_state_dict moves its state onto the parameters' device itself.
+        self.algorithm.load_state_dict(state["algorithm"])
         self.obs_stats.load_state_dict({k: (v.numpy() if isinstance(v, torch.Tensor) else v)
                                         for k, v in state["obs_stats"].items()})
         self.version = int(state["version"])
@@ -319,17 +320,4 @@ def _to_cpu(obj: Any) -> Any:
         return {k: _to_cpu(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return type(obj)(_to_cpu(v) for v in obj)
-    return obj
-
-
-def _to_device(obj: Any, device: torch.device) -> Any:
-    """Optimiser states back onto the learner's device (generator states stay on CPU)."""
-    if device.type == "cpu":
-        return obj
-    if isinstance(obj, torch.Tensor):
-        return obj if obj.dtype == torch.uint8 else obj.to(device)
-    if isinstance(obj, Mapping):
-        return {k: _to_device(v, device) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(_to_device(v, device) for v in obj)
     return obj

@@ -22,12 +22,12 @@ import mujoco
 import numpy as np
 
 from safex.envs.cpo.mjcf import robot_xml
+from safex.envs.physics import physics_state, restore_physics, rllab_reset
 
 __all__ = ["ROBOT_CLASSES", "AntRobot", "HumanoidRobot", "PointRobot", "Robot"]
 
 #: Ant's init_qpos numeric (§1.3): torso at z 0.55, identity quaternion, ankles ±1 rad.
 ANT_INIT_QPOS = np.array([0, 0, 0.55, 1, 0, 0, 0, 0, 1, 0, -1, 0, -1, 0, 1], dtype=np.float64)
-_STATE_SIG = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 
 class Robot:
@@ -55,11 +55,7 @@ class Robot:
 
     # ---------------------------------------------------------------- episode
     def reset(self, rng: np.random.Generator) -> None:
-        m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = self._qpos0 + rng.normal(0.0, 0.01, m.nq)
-        d.qvel[:] = rng.normal(0.0, 0.1, m.nv)
-        self.forward()
+        rllab_reset(self.model, self.data, self._qpos0, rng)
 
     def forward(self) -> None:
         mujoco.mj_forward(self.model, self.data)
@@ -97,14 +93,10 @@ class Robot:
 
     # ---------------------------------------------------------------- state
     def get_state(self) -> np.ndarray:
-        out = np.empty(mujoco.mj_stateSize(self.model, _STATE_SIG))
-        mujoco.mj_getState(self.model, self.data, out, _STATE_SIG)
-        return out
+        return physics_state(self.model, self.data)
 
     def set_state(self, state: np.ndarray) -> None:
-        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64),
-                           _STATE_SIG)
-        self.forward()
+        restore_physics(self.model, self.data, state)
 
     def teleport(self, x: float, y: float) -> None:
         """Move the root to (x, y) keeping everything else (scenario tests)."""

@@ -18,10 +18,11 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from safex.envs.physics import physics_state, restore_physics, rllab_reset
+
 __all__ = ["SWIMMER_XML", "SparseHalfCheetahEnv", "SparseSwimmerEnv"]
 
 MAX_STEPS = 500
-_STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 # rllab's swimmer.xml from the spec's numbers: 0.001 s Euler, 1000 solver iterations, no
 # warm start, fluid density 4000 / viscosity 0.1; three 1 m capsules of radius 0.1
@@ -89,11 +90,7 @@ class _RllabMujocoEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = m.qpos0 + self.np_random.normal(0.0, 0.01, m.nq)
-        d.qvel[:] = self.np_random.normal(0.0, 0.1, m.nv)
-        mujoco.mj_forward(m, d)
+        rllab_reset(self.model, self.data, self.model.qpos0, self.np_random)
         self._steps = 0
         return self._observe(), {}
 
@@ -121,14 +118,11 @@ class _RllabMujocoEnv(gym.Env[np.ndarray, np.ndarray]):
         raise NotImplementedError
 
     def get_state(self) -> dict[str, Any]:
-        state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
-        mujoco.mj_getState(self.model, self.data, state, _STATE)
-        return {"physics": state, "steps": self._steps,
+        return {"physics": physics_state(self.model, self.data), "steps": self._steps,
                 "rng": self.np_random.bit_generator.state}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        mujoco.mj_setState(self.model, self.data, np.asarray(state["physics"]), _STATE)
-        mujoco.mj_forward(self.model, self.data)
+        restore_physics(self.model, self.data, state["physics"])
         self._steps = int(state["steps"])
         self.np_random.bit_generator.state = state["rng"]
 
