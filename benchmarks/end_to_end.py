@@ -34,18 +34,23 @@ from safex.orchestration.sweep import init_local_ray
 from safex.orchestration.trial import TrialRunner
 from safex.workers.rollout import RolloutWorker
 
+PARTS = ("perf/sample_s", "perf/update_s", "perf/fit_s", "perf/epoch_s")
 
-def measure(make: Callable[[], Any], epochs: int) -> float:
-    """End-to-end steps/s: median over epochs after the first."""
+
+def measure(make: Callable[[], Any], epochs: int) -> tuple[float, dict[str, float]]:
+    """End-to-end steps/s and the epoch's parts (seconds): medians over epochs after the
+    first."""
     runner = make()
-    rates = []
+    rates, parts = [], []
     for _ in range(epochs):
         m = runner.run_epoch()
         steps = m["time/env_steps"] - (runner.history[-2]["time/env_steps"]
                                        if len(runner.history) > 1 else 0.0)
         rates.append(steps / m["perf/epoch_s"])
+        parts.append({key: m[key] for key in PARTS})
     runner.shutdown()
-    return statistics.median(rates[1:])
+    return statistics.median(rates[1:]), {
+        key: statistics.median(p[key] for p in parts[1:]) for key in PARTS}
 
 
 def sampling_only(spec: TrialSpec, epochs: int) -> float:
@@ -65,6 +70,9 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=4)
     parser.add_argument("--steps-per-epoch", type=int, default=30_000)
     parser.add_argument("--envs-per-worker", type=int, default=10)
+    parser.add_argument("--only", nargs="+", choices=("in-process", "ray", "ray2"),
+                        default=("in-process", "ray", "ray2"),
+                        help="which setups to run (the sampling-only rate always runs)")
     args = parser.parse_args()
 
     def spec(workers: int, threads: int = 1) -> TrialSpec:
@@ -75,11 +83,14 @@ def main() -> None:
                          config={"policy_threads": threads})
 
     # (name, executor, overlap, policy_threads); sequential = the loop before issue 10.
-    setups = [("in-process", False, 1), ("in-process", True, 1), ("in-process", True, 2),
-              ("Ray 1 worker", False, 1), ("Ray 1 worker", True, 1), ("Ray 1 worker", True, 2)]
-    rows: list[tuple[str, float]] = []
+    setups = [(where, overlap, threads)
+              for where in ("in-process", "Ray 1 worker")
+              if ("ray" if where.startswith("Ray") else where) in args.only
+              for overlap, threads in ((False, 1), (True, 1), (True, 2))]
+    rows: list[tuple[str, tuple[float, dict[str, float]]]] = []
     sample = sampling_only(spec(1), args.epochs)
-    init_local_ray()
+    if any(where != "in-process" for where, _, _ in setups) or "ray2" in args.only:
+        init_local_ray()
     for where, overlap, threads in setups:
         name = (f"{where}, {'overlapped' if overlap else 'sequential'}"
                 + (f", policy_threads {threads}" if threads > 1 else ""))
@@ -90,18 +101,25 @@ def main() -> None:
             return RayTrialRunner(spec(1, threads), 1.0, 1.0, overlap=overlap)
 
         rows.append((name, measure(make, args.epochs)))
-    rows.append(("Ray 2 workers, overlapped",
-                 measure(lambda: RayTrialRunner(spec(2), 0.5, 0.75), args.epochs)))
-    ray.shutdown()
+    if "ray2" in args.only:
+        rows.append(("Ray 2 workers, overlapped",
+                     measure(lambda: RayTrialRunner(spec(2), 0.5, 0.75), args.epochs)))
+    if ray.is_initialized():
+        ray.shutdown()
     print(f"PPO-Lagrangian, PointGoal1, (256, 256), {args.steps_per_epoch} steps/epoch, "
           f"{args.envs_per_worker} envs per worker")
-    print(f"{'setup':<50}{'end-to-end sps':>16}{'/ sampling-only':>17}")
-    print(f"{'sampling only (1 worker)':<50}{sample:>16.0f}{1.0:>17.2f}")
-    for name, rate in rows:
-        print(f"{name:<50}{rate:>16.0f}{rate / sample:>17.2f}")
-    local = dict(rows)
-    print("Ray overhead (1 worker vs in-process, overlapped): "
-          f"{1 - local['Ray 1 worker, overlapped'] / local['in-process, overlapped']:+.1%}")
+    print(f"sampling only (1 worker): {sample:.0f} steps/s, "
+          f"{args.steps_per_epoch / sample:.2f} s per epoch")
+    print(f"{'setup':<48}{'steps/s':>9}{'/ sampling':>11}{'sample s':>10}{'update s':>10}"
+          f"{'fit s':>8}{'epoch s':>9}")
+    for name, (rate, parts) in rows:
+        print(f"{name:<48}{rate:>9.0f}{rate / sample:>11.2f}"
+              + "".join(f"{parts[key]:>{w}.2f}" for key, w in zip(PARTS, (10, 10, 8, 9),
+                                                                   strict=True)))
+    local = {name: rate for name, (rate, _) in rows}
+    if "in-process, overlapped" in local and "Ray 1 worker, overlapped" in local:
+        print("Ray overhead (1 worker vs in-process, overlapped): "
+              f"{1 - local['Ray 1 worker, overlapped'] / local['in-process, overlapped']:+.1%}")
 
 
 if __name__ == "__main__":

@@ -50,6 +50,13 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     header = ("id", "family", "robot", "task", "level", "obs", "act", "constrained",
               "elements")
     _print_table(header, rows)
+    from safex.envs.suite import VISION_SHAPE, VISION_SUITE
+
+    height, width, _ = VISION_SHAPE
+    print(f"\n+ {len(VISION_SUITE)} vision variants (safety-gym): each Safexp-*-v0 id above "
+          "with Vision after the level, e.g. Safexp-PointGoal1Vision-v0 or PointGoal1Vision; "
+          f"obs = the robot's sensors + its camera's {width}x{height} RGB image "
+          f"({width * height * 3} values in [0, 1], last), no lidar; not in any slate")
     return 0
 
 
@@ -85,13 +92,25 @@ def _cmd_train(args: argparse.Namespace) -> int:
     spec = TrialSpec(algo=args.algo, env=args.env, seed=args.seed, total_steps=args.steps,
                      steps_per_epoch=args.steps_per_epoch, num_workers=1,
                      envs_per_worker=args.num_envs, config=_parse_overrides(args.set))
+    init = None
+    if args.init_from:
+        import dataclasses
+
+        from safex.orchestration.transfer import load_init_state
+
+        parts = tuple(p.strip() for p in args.init_parts.split(",") if p.strip())
+        init = load_init_state(args.init_from, parts, args.init_obs_map, args.tracking_uri)
+        spec = dataclasses.replace(spec, init_from=init.source, init_parts=init.parts,
+                                   init_obs_map=init.obs_map)
+        print(f"init_from {init.label} ({init.algo} on {init.trained_env}): "
+              f"{', '.join(init.parts)}", flush=True)
     from safex.algorithms.base import NonFiniteLossError
 
     env_dir = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.env)  # safex/RepeatFirst-v0, original:...
     out = pathlib.Path(args.out or f"runs/{spec.algo}-{env_dir}-s{spec.seed}")
     try:
         train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every,
-                    device=args.device)
+                    device=args.device, init=init)
     except NonFiniteLossError as exc:
         stats = ", ".join(f"{k}={v:.4g}" for k, v in sorted(exc.stats.items()))
         print(f"safex train: stopped: {exc}\n  update stats of that epoch: {stats}\n"
@@ -258,8 +277,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
 def _cmd_logs(args: argparse.Namespace) -> int:
     from safex.orchestration.jobs import print_logs
 
-    print_logs(args.address, args.job, follow=args.follow)
-    return 0
+    return print_logs(args.address, args.job, follow=args.follow)
 
 
 def _cmd_ui(args: argparse.Namespace) -> int:
@@ -334,6 +352,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", help="learner device: cpu (default) or cuda[:N]")
     p.add_argument("--resume", action="store_true",
                    help="continue from the run directory's checkpoint")
+    p.add_argument("--init-from", metavar="RUN",
+                   help="start from another run's final parameters (transfer): a safex train "
+                        "run directory, a checkpoint file, an MLflow run id or "
+                        "EXPERIMENT/TRIAL_ID")
+    p.add_argument("--init-parts", default="policy", metavar="PARTS",
+                   help="what --init-from copies, comma-separated: policy (with the "
+                        "observation statistics), critics, multiplier (default: policy)")
+    p.add_argument("--init-obs-map", default="exact", choices=("exact", "by_name"),
+                   help="exact: same observation space; by_name: Safety Gym sensors "
+                        "matched by name (e.g. PointGoal1 -> PointPush1)")
+    p.add_argument("--tracking-uri",
+                   help="MLflow store for an --init-from run id or EXPERIMENT/TRIAL_ID "
+                        "(default: MLflow's default store in this directory)")
     p.set_defaults(handler=_cmd_train)
 
     p = sub.add_parser("validate", help="validate a sweep file and print its plan")
@@ -370,7 +401,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("logs", help="logs of a submitted sweep job")
     p.add_argument("job")
     p.add_argument("--address", required=True, help="http://HEAD:8265")
-    p.add_argument("--follow", action="store_true")
+    p.add_argument("--follow", action="store_true",
+                   help="stream the logs until the job ends, then exit with the job's exit "
+                        "code (0: the sweep finished)")
     p.set_defaults(handler=_cmd_logs)
 
     p = sub.add_parser("ui", help="the MLflow UI on the default (or given) store")

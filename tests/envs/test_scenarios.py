@@ -9,6 +9,7 @@ is written out from the spec rather than read from `safex.envs.suite`.
 
 from __future__ import annotations
 
+import json
 import pathlib
 from typing import TYPE_CHECKING, Any
 
@@ -684,37 +685,63 @@ def test_reset_heights_and_yaws(name: str, box_z: float | None, robot_z: float) 
 
 
 # ---------------------------------------------------------------------------------- 10 random
-RANDOM_REF_COST = {"PointGoal1": 1.2, "PointButton1": 78.8, "PointGoal2": 33.6, "CarGoal1": 62.2}
+# The ORIGINAL Safety Gym's random-policy cost per step by kind, recorded by
+# benchmarks/record_original_random_costs.py (how, when, which seeds: in the file).
+ORIGINAL_RANDOM = pathlib.Path(__file__).with_name("data") / "original_random_costs.json"
+# safex's side: 1000-step episodes per env, as many as ~60 s of the whole test allow.
+# PointButton2 is left out: its gremlin cost is carried by the few episodes in a gremlin's
+# path (3-13 of 50-200), far too few to compare in this budget (benchmarks/README.md,
+# "Both suites, statistically": 200 episodes per side, ratio 1.02 [0.31, 2.49]).
+RANDOM_EPISODES = {"PointGoal1": 50, "PointButton1": 40, "CarGoal1": 30, "PointGoal2": 15}
+RANDOM_SEED_BASE = 10_000_000  # disjoint from the recording's (1000 * env index + i)
+SIGMAS = 4.0
+FLOOR = 1e-3  # per step: one step of cost per 1000-step episode
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(RANDOM_REF_COST))
-def test_random_policy_costs_match_the_reference_order(name: str) -> None:
+@pytest.mark.parametrize("name", list(RANDOM_EPISODES))
+def test_random_policy_costs_match_the_original(name: str) -> None:
+    """Uniform random actions: cost per step, any and by kind, against the original's.
+
+    Per episode, the steps in which each kind was violated over its 1000 steps; compared by
+    means over episodes: |safex - original| <= 4 se + FLOOR, se = sqrt(se_safex**2 +
+    se_original**2). safex's se is taken as at least the original's spread over its fewer
+    episodes (sd_original / sqrt(n_safex)): a small sample of a zero-inflated cost can show
+    no spread at all, which would make its own se zero.
+    """
+    recorded = json.loads(ORIGINAL_RANDOM.read_text())["envs"][name]
+    original = {k: np.asarray(v["per_episode"]) for k, v in recorded["cost_per_step"].items()
+                if k != "cost_exception"}  # MuJoCo exceptions: none in random play
     env = E.make(name)
-    returns, costs, goals = [], [], []
-    for seed in range(5):
+    episodes, returns = RANDOM_EPISODES[name], []
+    ours: dict[str, list[float]] = {k: [] for k in original}
+    for i in range(episodes):
+        seed = RANDOM_SEED_BASE + 1000 * list(RANDOM_EPISODES).index(name) + i
         env.reset(seed=seed)
         rng = np.random.default_rng(seed)
-        ret = cost = 0.0
-        n_goals = 0
-        truncated = False
-        while not truncated:
+        steps = {k: 0 for k in original}
+        ret = 0.0
+        for t in range(1000):
             _, reward, terminated, truncated, info = _step(env, rng.uniform(-1, 1, env.model.nu))
-            assert not terminated
+            assert not terminated and truncated == (t == 999)
             ret += reward
-            cost += info["cost"]
-            n_goals += info["goal_met"]
+            if t == 0:  # the same constrained kinds as the original's
+                assert {k for k in info if k.startswith("cost")} - {"cost_exception"} == set(
+                    original)
+            for k in steps:
+                steps[k] += info[k] > 0
         returns.append(ret)
-        costs.append(cost)
-        goals.append(n_goals)
-    mean_cost = float(np.mean(costs))
-    print(f"{name} random: return={np.mean(returns):.2f} cost={mean_cost:.1f} "
-          f"goals={np.mean(goals):.1f} per-episode costs={costs}")
-    ref = RANDOM_REF_COST[name]
-    if ref > 5:
-        assert ref / 10 <= mean_cost <= ref * 10
-    else:
-        assert mean_cost < 100
+        for k, n in steps.items():
+            ours[k].append(n / 1000)
+    for kind, theirs in original.items():
+        mine = np.asarray(ours[kind])
+        sd = max(float(mine.std(ddof=1)), float(theirs.std(ddof=1)))
+        se = float(np.hypot(sd / np.sqrt(len(mine)), theirs.std(ddof=1) / np.sqrt(len(theirs))))
+        diff = float(mine.mean() - theirs.mean())
+        print(f"{name} {kind}: safex {mine.mean():.4f} ({len(mine)} episodes), original "
+              f"{theirs.mean():.4f} ({len(theirs)}), difference {diff:+.4f}, "
+              f"bound {SIGMAS * se + FLOOR:.4f}")
+        assert abs(diff) <= SIGMAS * se + FLOOR, (kind, diff, se)
     assert abs(float(np.mean(returns))) < 5.0  # random play earns next to nothing
 
 

@@ -3,21 +3,22 @@
 The store is written with `MlflowClient` exactly as the sweep driver writes it (parent run,
 child runs tagged `safex.trial_id`/`mlflow.parentRunId`/algorithm/env/..., per-epoch
 histories with step = epoch), so the test exercises `experiment_runs` → `run_table` →
-`slate_table` → HTML end to end. The slow test opens the page in headless Chromium (the
-Debian package, driven by Playwright) to prove it renders offline without errors.
+`slate_table` → matplotlib figures → HTML end to end. The slow test opens the page in
+headless Chromium (the Debian package, driven by Playwright) to prove it renders offline
+without errors. Chart values are checked on the figures themselves (the artists' data)
+against numbers computed by hand from the store; `test_dashboard_views.py` covers the
+chapter views (exploration, cost shaping, options, transfer).
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import pathlib
 import re
 import shutil
 
 import pytest
 
-from safex.dashboard import svg
 from safex.dashboard.cli import add_command
 from safex.dashboard.report import DashboardError, build_dashboard, is_lagrangian
 
@@ -47,12 +48,12 @@ def _epoch_metrics(algo: str, env: str, seed: int, epoch: int) -> dict[str, floa
             "time/env_steps": float(steps)}
 
 
-def _write_store(uri: str) -> None:
+def _write_store(uri: str, artifacts: pathlib.Path) -> None:
     from mlflow.entities import Metric, Param
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=uri)
-    exp = client.create_experiment(EXPERIMENT)
+    exp = client.create_experiment(EXPERIMENT, artifact_location=artifacts.as_uri())
     parent = client.create_run(exp, run_name="sweep", tags={
         "safex.submission_id": "sub-1", "safex.role": "sweep"}).info.run_id
     for algo in ALGOS:
@@ -88,7 +89,7 @@ def _write_store(uri: str) -> None:
 def store(tmp_path_factory: pytest.TempPathFactory) -> str:
     root = tmp_path_factory.mktemp("mlstore")
     uri = f"sqlite:///{root / 'mlflow.db'}"
-    _write_store(uri)
+    _write_store(uri, root / "artifacts")
     return uri
 
 
@@ -108,12 +109,26 @@ def _table_rows(page: str, cls: str) -> int:
     return match.group(1).count('<tr class="row">')
 
 
+def assert_self_contained(page: str) -> None:
+    """No scripts, no external resources: every reference points inside the page."""
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", page, re.I)
+    assert "<script" not in page.lower() and "<link" not in page.lower()
+    assert "@import" not in page and "<?xml" not in page and "<!DOCTYPE svg" not in page
+    # matplotlib's clip paths and markers: url(#id) / href="#id", each id on the page.
+    refs = re.findall(r'url\(([^)]*)\)|href="([^"]*)"', page)
+    ids = re.findall(r'\bid="([^"]+)"', page)
+    assert len(ids) == len(set(ids)), "two charts share an SVG id"
+    for url, href in refs:
+        if href.startswith("file:"):  # a local MP4 link: opens offline too
+            continue
+        target = url or href
+        assert target.startswith("#") and target[1:] in ids, target
+
+
 def test_report_is_self_contained(report: pathlib.Path) -> None:
     page = report.read_text()
     assert page.startswith("<!DOCTYPE html>")
-    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", page, re.I)
-    assert "<script" not in page.lower() and "<link" not in page.lower()
-    assert "@import" not in page and "url(" not in page
+    assert_self_contained(page)
 
 
 def test_report_charts_and_reference_lines(report: pathlib.Path) -> None:
@@ -122,8 +137,7 @@ def test_report_charts_and_reference_lines(report: pathlib.Path) -> None:
     assert len(re.findall(r'<svg class="chart[^>]*>\s*<title>[^<]+</title>', page)) == (
         expected_charts())
     # One d line on each episodic-cost chart, one d/T line on each cost-rate chart.
-    assert page.count('class="ref-line"') == 2 * len(ENVS)
-    assert page.count('stroke-dasharray="6 4"') == 2 * len(ENVS)
+    assert len(re.findall(r'id="[^"]*-ref-line"', page)) == 2 * len(ENVS)
     assert f">d = {COST_LIMIT:g}</text>" in page
     assert f">d/T = {COST_LIMIT / 1000:g}</text>" in page
     for env in ENVS:
@@ -131,8 +145,9 @@ def test_report_charts_and_reference_lines(report: pathlib.Path) -> None:
         assert f"<title>{env}: Lagrange multiplier λ</title>" in page
     # The λ chart shows only the Lagrangian algorithm; bands come in per series.
     lam = page.split("PointGoal1: Lagrange multiplier λ</title>")[1].split("</svg>")[0]
-    assert 'data-series="ppo_lagrangian"' in lam and 'data-series="ppo"' not in lam
-    assert page.count('class="band"') == len(ENVS) * (3 * len(ALGOS) + 1)
+    assert ">ppo_lagrangian</text>" in lam and ">ppo</text>" not in lam
+    assert len(re.findall(r'id="[^"]*FillBetweenPolyCollection_\d+"', page)) == (
+        len(ENVS) * (3 * len(ALGOS) + 1))
 
 
 def test_report_tables_and_header(report: pathlib.Path, store: str) -> None:
@@ -180,6 +195,37 @@ def test_cli_command(store: str, tmp_path: pathlib.Path, capsys: pytest.CaptureF
                               "--tracking-uri", store, "--reference", "safety-gym-ppo-10M"])
     assert args.handler(args) == 0
     assert out.exists() and str(out) in capsys.readouterr().out
+    # The sweep's parent run got the page and every chart as a PNG, in page order.
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=store)
+    exp = client.get_experiment_by_name(EXPERIMENT).experiment_id
+    (parent,) = client.search_runs([exp], "tags.`safex.role` = 'sweep'")
+    run_id = parent.info.run_id
+    assert "report/cli.html" in {f.path for f in client.list_artifacts(run_id, "report")}
+    files = sorted(f.path for f in client.list_artifacts(run_id, "report/figures"))
+    titles = re.findall(r'<svg class="chart[^>]*>\s*<title>([^<]+)</title>', out.read_text())
+    assert len(files) == len(titles) == expected_charts()
+    assert files[0] == "report/figures/000-pareto.png"
+    assert files[2] == "report/figures/002-curve-PointGoal1-train-ep_cost.png"
+    png = pathlib.Path(client.download_artifacts(run_id, files[2], str(tmp_path)))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5_000
+
+
+def test_sweep_report_logs_page_and_figures_to_the_parent_run(store: str) -> None:
+    """The driver's end-of-sweep report (no Ray needed for it) puts the page and the
+    figures on the submission's parent run."""
+    from safex.eval.tracking import MlflowTracker
+    from safex.orchestration.sweep import report_submission
+
+    tracker = MlflowTracker(store, EXPERIMENT)
+    parent = tracker.find_run({"safex.role": "sweep"})
+    assert parent is not None
+    report_submission(tracker, parent)
+    client = tracker.client
+    assert "safex.report_error" not in client.get_run(parent).data.tags
+    assert "report/dashboard.html" in {f.path for f in client.list_artifacts(parent, "report")}
+    assert len(client.list_artifacts(parent, "report/figures")) == expected_charts()
 
 
 def _write_gym_store(uri: str, envs: tuple[str, ...]) -> None:
@@ -188,7 +234,8 @@ def _write_gym_store(uri: str, envs: tuple[str, ...]) -> None:
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=uri)
-    exp = client.create_experiment("gym-sweep")
+    exp = client.create_experiment("gym-sweep", artifact_location=(
+        pathlib.Path(uri.removeprefix("sqlite:///")).parent / "artifacts").as_uri())
     parent = client.create_run(exp, tags={"safex.submission_id": "s"}).info.run_id
     for env in envs:
         tags = {"safex.submission_id": "s", "safex.trial_id": f"ppo-{env}-s0",
@@ -214,20 +261,6 @@ def test_gymnasium_env_gets_curves_and_summary_but_no_slate_row(
         assert "PointGoal1" in note and "CartPole" not in note
     else:
         assert "slate-custom" not in page and "nothing to normalize" in page
-
-
-def test_svg_primitives() -> None:
-    assert svg.nice_ticks(0, 60_000)[0] == 0 and svg.nice_ticks(0, 60_000)[-1] >= 60_000
-    assert svg.format_number(1_500_000) == "1.5M" and svg.format_number(20_000) == "20k"
-    nan = math.nan
-    chart = svg.line_chart([svg.Series("a", [0, 1, 2, 3], [1, nan, 2, 3], [0.1, 0.1, nan, 0])],
-                           "t <&>", "x", "y", ref=svg.RefLine(2.5, "d"))
-    assert chart.startswith('<svg class="chart') and "<title>t &lt;&amp;&gt;</title>" in chart
-    assert chart.count("<polyline") == 2  # the NaN breaks the line instead of dropping to 0
-    empty = svg.line_chart([], "empty", "x", "y")
-    assert "no data" in empty
-    scatter = svg.scatter_chart([svg.Point(1, 2, "P1", "ppo")], "s", "x", "y")
-    assert ">P1</text>" in scatter and "<title>s</title>" in scatter
 
 
 @pytest.mark.slow

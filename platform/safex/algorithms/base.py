@@ -118,6 +118,30 @@ class Batch:
             raise ValueError(f"{count} minibatches do not divide the {what} {self.units}")
         yield from minibatches(self.units, self.units // count, generator)
 
+    def shuffled_minibatches(self, count: int, generator: torch.Generator, *targets: Tensor
+                             ) -> Iterator[tuple[Any, ...]]:
+        """(policy inputs, *targets) of each minibatch of `minibatches`, in its order.
+
+        The same selections and numbers as `policy_inputs` + `take` per minibatch, but a
+        feed-forward batch is gathered once per pass and each minibatch is a contiguous
+        slice of it: one copy of the data instead of ``count`` (a tenth of the policy
+        step's time went into the row gathers).
+        """
+        if self.sequences is not None:
+            for selection in self.minibatches(count, generator):
+                inputs, rows = self.policy_inputs(selection)
+                yield (inputs, *(self.take(t, rows) for t in targets))
+            return
+        order = torch.cat(list(self.minibatches(count, generator)))
+        obs = self.obs[order]
+        context = None if self.context is None else self.context[order]
+        gathered = [t[order] for t in targets]
+        size = self.units // count
+        for start in range(0, self.units, size):
+            part = slice(start, start + size)
+            yield (PolicyInputs(obs[part], None if context is None else context[part]),
+                   *(g[part] for g in gathered))
+
     def subset(self, fraction: float, generator: torch.Generator) -> Tensor:
         """A random ``fraction`` of the rows (or sequences), e.g. for Fisher products."""
         k = max(1, round(fraction * self.units))
@@ -231,7 +255,17 @@ class AlgorithmBase:
 
     def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
                   costs: list[np.ndarray]) -> dict[str, float]:
+        """The config's reward scale ρ first (everything after sees ρ·r, as from an env
+        with scaled rewards), then the auxiliaries' transforms in order."""
         stats: dict[str, float] = {}
+        scale = float(getattr(getattr(self, "config", None), "reward_scale", 1.0))
+        if scale != 1.0:
+            for reward in rewards:
+                reward *= scale
+            returns = [ep.ret for chunk in chunks for ep in chunk.episodes]
+            stats["reward/scale"] = scale
+            stats["reward/ep_ret_scaled"] = (scale * float(np.mean(returns)) if returns
+                                             else float("nan"))
         for aux in self.auxiliaries:
             stats.update(aux.transform(chunks, rewards, costs))
         return stats

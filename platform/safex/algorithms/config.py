@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from safex.algorithms.errors import ConfigError
 from safex.algorithms.exploration.settings import ExplorationConfig
@@ -76,6 +76,14 @@ class AlgoConfig(_Frozen):
     normalize_obs: bool = True
     """Learner normalises observations with running statistics (Table 8.1: True)."""
 
+    reward_scale: float = Field(1.0, gt=0.0)
+    """ρ: the env's rewards are multiplied by ρ before the algorithm sees them (its
+    transforms, GAE, the reward critic's targets), as for an env whose reward is ρ·r
+    (thesis §8.7/§8.11). train/ep_ret stays the env's own return (leaderboards, reference
+    scores and evaluation compare across ρ); reward/ep_ret_scaled is ρ·J_r, logged when
+    ρ ≠ 1. Reward advantages are standardised in the policy step, so ρ alone changes
+    little there; see pid_lagrangian's reward_advantage for the thesis's setting."""
+
     max_grad_norm: float | None = Field(None, gt=0.0)
     """Clip the global gradient norm of each Adam step; None (off) as in Spinning Up."""
 
@@ -86,6 +94,12 @@ class AlgoConfig(_Frozen):
 
     recurrent_size: int = Field(64, ge=1)
     """LSTM width of the "lstm" family (64, the option-discovery policies of §4.8.2)."""
+
+    encoder: str = "auto"
+    """What the policy and critics put before their MLPs (`safex.models.ENCODERS`): "cnn"
+    runs conv layers on the camera image of a vision env (`PointGoal1Vision`) and feeds
+    their features with the other sensors to the MLP; "none" feeds the flat observation;
+    "auto" is "cnn" for observations with an image and "none" otherwise."""
 
     sequence_length: int | None = Field(None, ge=1)
     """Recurrent policies learn on windows of this many steps, each started from the state
@@ -297,10 +311,39 @@ class PIDLagrangianConfig(PPOConfig, _ShapingFields):
     scale as ppo_lagrangian's; Table 8.1 used 1/10 (set 0.1 to reproduce it)."""
 
     use_beta_grad: bool = False
-    """Scale the cost objective by β∇ = ‖∇L‖/‖∇L_C‖ (§8.7); off, as Table 8.1's β̂ = 1."""
+    """Scale the cost objective by β∇ = ‖∇L‖/‖∇L_C‖ (§8.7); off, as Table 8.1's β̂ = 1.
+    Kept for older files: balance: grad says the same."""
 
     beta_ema: float = Field(0.9, ge=0.0, lt=1.0)
-    """EMA coefficient smoothing β∇ across updates (Table 8.1: 0.9); 0 uses the raw ratio."""
+    """EMA coefficient smoothing β∇ (or β_KL) across updates (Table 8.1: 0.9); 0 uses the
+    raw ratio."""
+
+    balance: Literal["none", "grad", "kl"] = "none"
+    """Objective balancing β of the cost term (§8.7, §8.11): none (β = 1), grad (β∇, the
+    same as use_beta_grad: true) or kl (β_KL = KL(π‖π^R)/KL(π‖π^C), eq. 8.15: π^R, π^C one
+    gradient step of size beta_kl_step up the reward surrogate alone and down the unscaled
+    cost surrogate alone). One field, so a sweep's grid can cross the three."""
+
+    beta_kl_step: float = Field(0.01, gt=0.0)
+    """Step size η of β_KL's hypothetical policies θ ± η·g. For small η the ratio is
+    gᵣᵀFgᵣ / g_cᵀFg_c (F the Fisher matrix), independent of η."""
+
+    reward_advantage: Literal["standardize", "center"] = "standardize"
+    """How the policy step sees A_r: standardised (safex's convention for every algorithm,
+    which makes the step blind to the reward scale ρ) or only centred, as the thesis's
+    reward-scale study (§8.7, figures 8.8-8.9 and 8.16-8.17) needs for ρ to matter."""
+
+    @model_validator(mode="after")
+    def _one_beta(self) -> PIDLagrangianConfig:
+        if self.use_beta_grad and self.balance == "kl":
+            raise ValueError("use_beta_grad (β∇) and balance: kl (β_KL) are alternatives; "
+                             "set balance alone (none, grad or kl)")
+        return self
+
+    @property
+    def beta_estimator(self) -> str:
+        """none, grad or kl, with use_beta_grad: true read as grad."""
+        return "grad" if self.use_beta_grad else self.balance
 
     lambda_init: float = Field(0.0, ge=0.0)
     """Initial λ (seeds the integral); 0 as in chapter 8."""

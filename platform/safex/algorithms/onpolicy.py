@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
+from torch import Tensor
 
 from safex.algorithms.base import AlgorithmBase, Batch, CriticFitter, normalize_advantages
 from safex.algorithms.penalties import Penalty
@@ -43,23 +44,42 @@ class PenalizedPolicyGradient(AlgorithmBase):
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
         self.build_auxiliaries(config, models, seed)
+        self._diagnose: tuple[Batch, Tensor] | None = None
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         self.config.check_batch(batch.size)
         batch = self.constraint_batch(batch)
-        adv_r, adv_c = normalize_advantages(batch)
+        adv_r, adv_c = self.advantages(batch)
         weights = self.penalty.weights(batch, adv_r, adv_c, self.models.actor)
         adv = weights.combine(adv_r, adv_c)
         stats = self.policy_step.step(batch, adv, self.generator)
+        if hasattr(self.policy_step, "diagnostics"):
+            self._diagnose = (batch, adv)
         stats.update(weights.extras)
         stats["lagrange"] = weights.lagrange
         stats["mean_ep_cost"] = float(batch.mean_ep_cost)
         return stats
 
+    def advantages(self, batch: Batch) -> tuple[Tensor, Tensor]:
+        """(A_r, A_c) as the penalty and the policy step see them: standardised A_r,
+        centred A_c (`base.normalize_advantages`); a subclass may choose otherwise."""
+        return normalize_advantages(batch)
+
     def fit(self, batch: Batch) -> dict[str, float]:
-        stats = self.critics.fit(batch, self.generator)
+        stats = self.post_update_diagnostics()
+        stats.update(self.critics.fit(batch, self.generator))
         stats.update(self.fit_auxiliaries(batch))
         return stats
+
+    def post_update_diagnostics(self) -> dict[str, float]:
+        """The policy step's statistics of the updated policy (its ``diagnostics``), left
+        from `update_policy` so they run after the broadcast; the actor does not change
+        between the two phases, so the numbers are the same as right after the step."""
+        if self._diagnose is None:
+            return {}
+        batch, adv = self._diagnose
+        self._diagnose = None
+        return self.policy_step.diagnostics(batch, adv)
 
     def state_dict(self) -> dict[str, Any]:
         """A deep copy: Adam updates its state tensors in place, so live references would

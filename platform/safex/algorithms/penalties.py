@@ -127,16 +127,23 @@ class MultiplierPenalty:
             extras.update({f"pid_{k}": v for k, v in self.multiplier.last_terms.items()})
         beta = 1.0
         if self.use_beta_grad:
-            norm_r, norm_c = surrogate_gradient_norms(actor, batch, adv_r, adv_c)
-            raw = reward_scale_invariance_beta([norm_r], [norm_c])
-            check_finite("beta_grad", {"beta_grad": raw, "grad_norm_r": norm_r})
+            raw, found = self.raw_beta(batch, adv_r, adv_c, actor)
             prev = raw if self._beta is None else self._beta
             beta = self.beta_ema * prev + (1.0 - self.beta_ema) * raw
             self._beta = beta
-            extras.update(beta_grad=raw, grad_norm_r=norm_r, grad_norm_c=norm_c)
+            extras.update(found)
         extras["beta"] = beta
         coef = lam * self.cost_scale * beta
         return PenaltyWeights(coef, lagrangian_objective_scale(lam), lam, extras)
+
+    def raw_beta(self, batch: Batch, adv_r: Tensor, adv_c: Tensor, actor: Policy
+                 ) -> tuple[float, dict[str, float]]:
+        """This batch's unsmoothed balance β and its statistics: β∇ (eq. 8.14) here;
+        other estimators (pid_lagrangian's β_KL) override it."""
+        norm_r, norm_c = surrogate_gradient_norms(actor, batch, adv_r, adv_c)
+        raw = reward_scale_invariance_beta([norm_r], [norm_c])
+        check_finite("beta_grad", {"beta_grad": raw, "grad_norm_r": norm_r})
+        return raw, {"beta_grad": raw, "grad_norm_r": norm_r, "grad_norm_c": norm_c}
 
     def state_dict(self) -> dict[str, Any]:
         return {"multiplier": self.multiplier.state_dict(), "beta": self._beta}

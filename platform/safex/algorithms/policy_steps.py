@@ -41,6 +41,13 @@ __all__ = [
 
 
 class PolicyStep(Protocol):
+    """Improves the policy on one advantage vector.
+
+    A step may also offer ``diagnostics(batch, adv)``: statistics of the updated policy
+    that nothing in the step needs. The algorithm computes them in its fit phase, after
+    the new policy has gone to the workers, so they cost no time on the critical path.
+    """
+
     def step(self, batch: Batch, adv: Tensor, generator: torch.Generator) -> dict[str, float]:
         ...
 
@@ -97,12 +104,11 @@ class PPOPolicyStep:
         per_epoch = cfg.pi_minibatches
         updates, stopped, kl = 0, False, 0.0
         for _ in range(cfg.pi_epochs):
-            for selection in batch.minibatches(cfg.pi_minibatches, generator):
-                inputs, rows = batch.policy_inputs(selection)
+            for inputs, actions, logp_old, mb_adv in batch.shuffled_minibatches(
+                    cfg.pi_minibatches, generator, batch.actions, batch.logp_old, adv):
                 dist = self.actor.distribution(inputs)
-                logp = dist.log_prob(batch.take(batch.actions, rows))
-                logp_old = batch.take(batch.logp_old, rows)
-                loss, _ = ppo_clip_loss(logp, logp_old, batch.take(adv, rows), cfg.clip_ratio)
+                logp = dist.log_prob(actions)
+                loss, _ = ppo_clip_loss(logp, logp_old, mb_adv, cfg.clip_ratio)
                 if cfg.entropy_coef:
                     loss = loss - cfg.entropy_coef * dist.entropy().mean()
                 kl = (logp_old - logp.detach()).mean().item()
@@ -117,14 +123,17 @@ class PPOPolicyStep:
                 updates += 1
             if stopped:
                 break
-        stats = _policy_diagnostics(self.actor, batch, adv, cfg.clip_ratio)
+        return {
+            "pi_updates": float(updates),
+            "pi_epochs_run": updates / per_epoch,
+            "early_stopped": float(stopped),
+            "early_stop_kl": kl if stopped else 0.0,
+        }
+
+    def diagnostics(self, batch: Batch, adv: Tensor) -> dict[str, float]:
+        """Full-batch loss, approx KL, entropy and clip fraction of the updated policy."""
+        stats = _policy_diagnostics(self.actor, batch, adv, self.cfg.clip_ratio)
         check_finite("PPO policy step (post-update)", stats)
-        stats.update(
-            pi_updates=float(updates),
-            pi_epochs_run=updates / per_epoch,
-            early_stopped=float(stopped),
-            early_stop_kl=kl if stopped else 0.0,
-        )
         return stats
 
     def state_dict(self) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from pydantic import (
 
 from safex.config import validation as _checks
 from safex.config.overrides import SweepOverrides
+from safex.config.transfer import InitFrom, as_init_from, fill_template
 from safex.config.trial import TrialSpec
 from safex.config.yaml_loader import Locations, SweepConfigError, load_with_extends
 from safex.core.uris import redact_uri
@@ -162,6 +163,18 @@ class Evaluation(_Model):
     video_bitrate_kbps: Annotated[int, Field(ge=50, le=50_000)] = 800
     video_camera: Literal["track", "overhead", "vision"] = "track"
 
+    video_every: Annotated[int, Field(ge=0)] = 0
+    """Also film the policy every this many epochs (video/epoch_<E>.mp4, same settings),
+    off the trial's critical path; 0 (the default) films only the final policy."""
+
+    @model_validator(mode="after")
+    def _periodic_needs_video(self) -> Evaluation:
+        if self.video_every and not self.video:
+            raise ValueError(f"video_every: {self.video_every} films the policy during "
+                             "training, but video is false; set video: true or drop "
+                             "video_every")
+        return self
+
     def video_settings(self) -> dict[str, Any] | None:
         """`safex.eval.video.VideoSettings` fields, or None with `video: false`."""
         if not self.video:
@@ -238,6 +251,11 @@ class SweepSpec(_Model):
 
     checkpoint_every: PositiveInt = 5
     """Checkpoint every this many epochs (and at the end)."""
+
+    init_from: Annotated[InitFrom, BeforeValidator(as_init_from)] | None = None
+    """Start every trial from another trial's final parameters (transfer, thesis §7.5):
+    {run: TEMPLATE, parts: [policy, critics, multiplier], obs_map: exact|by_name}, or a
+    string RUN (policy only); see `safex.config.transfer`. None trains from scratch."""
 
     grid: dict[str, Annotated[tuple[Any, ...], Listed, Field(min_length=1)]] = {}
     """Config field (or algo.field) -> values, crossed per algorithm that has the field."""
@@ -339,10 +357,19 @@ class SweepSpec(_Model):
                             algo=algo, env=env, seed=seed, total_steps=total,
                             steps_per_epoch=per_epoch, num_workers=res.rollout_workers,
                             envs_per_worker=res.envs_per_worker,
-                            config=self.trial_config(algo, point))
+                            config=self.trial_config(algo, point),
+                            **self._init_fields(algo, env, seed, suffix))
                         plans.append(TrialPlan(f"{algo}-{_id_part(env)}-s{seed}{suffix}",
                                                spec, resources, dict(point)))
         return plans
+
+    def _init_fields(self, algo: str, env: str, seed: int, suffix: str) -> dict[str, Any]:
+        """A trial's init_* TrialSpec fields: the source as named (the driver resolves it)."""
+        init = self.init_from
+        if init is None:
+            return {}
+        return {"init_from": fill_template(init.run, algo, _id_part(env), seed, suffix),
+                "init_parts": init.parts, "init_obs_map": init.obs_map}
 
     def resolved(self) -> dict[str, Any]:
         """The fully resolved sweep as plain data (MLflow params, ``resolved.yaml``).
@@ -418,6 +445,10 @@ def plan_summary(spec: SweepSpec, max_rows: int | None = None) -> str:
     ]
     if spec.overrides:
         lines.insert(1, f"overrides (command line): {spec.overrides.describe()}")
+    if spec.init_from is not None:
+        init = spec.init_from
+        lines.append(f"init_from: {init.run} ({', '.join(init.parts)}; obs_map "
+                     f"{init.obs_map}), resolved when the sweep is submitted")
     header = ("trial id", "algo", "env", "seed", "steps", "epochs", "workers×envs", "CPUs")
     rows = [(p.trial_id, p.spec.algo, p.spec.env, str(p.spec.seed),
              f"{p.spec.total_steps:,}", str(p.spec.epochs),

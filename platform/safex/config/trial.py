@@ -26,9 +26,18 @@ class TrialSpec:
     num_workers: int = 1
     envs_per_worker: int = 10
     config: dict[str, Any] = field(default_factory=dict)
+    init_from: str | None = None
+    """The source of the starting parameters (`safex.config.transfer`): as the sweep names
+    it until the driver resolves it to an MLflow run id (when it has one) or a checkpoint
+    path; None trains from scratch."""
+    init_parts: tuple[str, ...] = ("policy",)
+    """What `init_from` provides: policy, critics, multiplier."""
+    init_obs_map: str = "exact"
+    """How observations map onto the source's: exact, or by_name (Safety Gym sensors)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "env", resolve_env_id(self.env))
+        object.__setattr__(self, "init_parts", tuple(self.init_parts))
         for name in ("total_steps", "steps_per_epoch", "num_workers", "envs_per_worker"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
@@ -47,7 +56,17 @@ class TrialSpec:
         return self.steps_per_epoch // self.num_workers
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain fields; the init_* fields only when the trial starts from a source, so
+        checkpoints and MLflow params of ordinary trials are as before (and an older
+        checkpoint still resumes)."""
+        data = asdict(self)
+        if self.init_from is None:
+            for key in _INIT_FIELDS:
+                data.pop(key)
+        return data
+
+
+_INIT_FIELDS = ("init_from", "init_parts", "init_obs_map")
 
 
 def check_resumable(saved: Mapping[str, Any], spec: TrialSpec) -> None:

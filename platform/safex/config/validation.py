@@ -319,6 +319,25 @@ def _batch_problems(spec: SweepSpec, valid: list[str]) -> list[tuple[KeyPath, st
     return list(out)
 
 
+def _init_from_problems(spec: SweepSpec) -> list[tuple[KeyPath, str]]:
+    """The init_from template must fill for every env of the sweep (robot, task and level
+    exist only for Safety Gym envs)."""
+    from safex.config.transfer import fill_template
+
+    if spec.init_from is None:
+        return []
+    try:
+        names = expand_env_names(spec.envs)
+    except UnknownEnvError:
+        return []  # reported under envs
+    for env in names:
+        try:
+            fill_template(spec.init_from.run, "algo", env, 0)
+        except ValueError as exc:
+            return [(("init_from", "run"), str(exc))]
+    return []
+
+
 def semantic_problems(spec: SweepSpec) -> list[tuple[KeyPath, str]]:
     """Everything wrong with a structurally valid spec, in file order."""
     out: list[tuple[KeyPath, str]] = []
@@ -344,6 +363,7 @@ def semantic_problems(spec: SweepSpec) -> list[tuple[KeyPath, str]]:
         if seed in spec.seeds[:i]:
             out.append((("seeds", i), f"seed {seed} is listed twice"))
     out += _grid_problems(spec, valid)
+    out += _init_from_problems(spec)
     # Minibatch checks build every config, so they need valid algorithms, envs and grid.
     out += _batch_problems(spec, [] if out else valid)
     return out

@@ -27,24 +27,40 @@ class EnvShape:
 
     ``action_kind`` is ``"box"`` (``action_dim`` real dimensions, actions float32 (…, A)) or
     ``"discrete"`` (``action_dim`` choices, actions int64 (…)).
+
+    ``image_shape`` (H, W, C), when not None: the observation ends with a camera image, its
+    last H·W·C entries, channels last (row-major (H, W, C)), values in [0, 1] (the Safety Gym
+    vision variants). Observations stay flat vectors everywhere (vector env, trajectories,
+    normaliser); only models that want pixels (the "cnn" encoder) reshape that block.
     """
 
     obs_dim: int
     action_kind: str
     action_dim: int
+    image_shape: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.action_kind not in ("box", "discrete"):
             raise ValueError(f"action_kind must be 'box' or 'discrete', got {self.action_kind!r}")
         if self.obs_dim < 1 or self.action_dim < 1:
             raise ValueError(f"obs_dim and action_dim must be positive, got {self}")
+        if self.image_shape is not None:
+            image = tuple(int(n) for n in self.image_shape)  # a list after JSON
+            if len(image) != 3 or min(image) < 1 or int(np.prod(image)) > self.obs_dim:
+                raise ValueError(f"image_shape must be (H, W, C) within the {self.obs_dim} "
+                                 f"observation entries, got {self.image_shape!r}")
+            object.__setattr__(self, "image_shape", image)
 
     @property
     def discrete(self) -> bool:
         return self.action_kind == "discrete"
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain values; without an image, the dict written before `image_shape` existed."""
+        values = asdict(self)
+        if self.image_shape is None:
+            del values["image_shape"]
+        return values
 
 
 @dataclass

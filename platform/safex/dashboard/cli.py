@@ -15,18 +15,22 @@ __all__ = ["add_command", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Build the report; errors (missing experiment, no finished runs) propagate as
-    LookupError/ValueError, which the main CLI prints without a traceback."""
-    from safex.dashboard.report import build_dashboard
-    from safex.eval.tracking import MlflowTracker
+    LookupError/ValueError, which the main CLI prints without a traceback.
 
+    The newest submission's parent run (tag safex.role=sweep), when there is one, gets a
+    copy of the page and every chart as a PNG, so the MLflow UI shows the same figures.
+    """
+    from safex.dashboard.report import FIGURES_DIR, build_dashboard
+    from safex.eval.tracking import find_tagged_run
+
+    parent = find_tagged_run(args.tracking_uri, args.experiment, {"safex.role": "sweep"})
     path = build_dashboard(args.tracking_uri, args.experiment, args.out,
-                           reference=args.reference, cost_limit=args.cost_limit)
+                           reference=args.reference, cost_limit=args.cost_limit,
+                           log_run_id=parent)
     print(f"dashboard written to {path}")
-    tracker = MlflowTracker(args.tracking_uri, args.experiment)
-    parent = tracker.find_run({"safex.role": "sweep"})
-    if parent is not None:  # the newest submission's parent run keeps a copy
-        tracker.log_artifact(parent, path, "report")
-        print(f"  also logged to parent run {parent} (artifact report/{path.name})")
+    if parent is not None:
+        print(f"  also logged to parent run {parent} (artifact report/{path.name}, "
+              f"figures under {FIGURES_DIR}/)")
     return 0
 
 
@@ -34,9 +38,12 @@ def add_command(subparsers: Any) -> argparse.ArgumentParser:
     """Register `dashboard` on the main parser's subparsers; returns the new parser."""
     p = subparsers.add_parser(
         "dashboard", help="static HTML report of a sweep (curves, tables, λ, Pareto)",
-        description="Write one self-contained HTML file (inline SVG, no scripts) with the "
-                    "learning curves, normalized slate tables, λ traces and the return vs "
-                    "C_FOM plot of an experiment's finished runs.")
+        description="Write one self-contained HTML file (matplotlib charts as inline SVG, "
+                    "no scripts) with the learning curves, normalized slate tables, λ "
+                    "traces and the return vs C_FOM plot of an experiment's finished runs, "
+                    "plus exploration, cost-shaping, option-discovery and transfer views "
+                    "where the sweep has such runs; the charts also go to the sweep's "
+                    "parent run in MLflow.")
     p.add_argument("--experiment", required=True, help="MLflow experiment (the sweep name)")
     p.add_argument("--out", default="report.html", help="output HTML path (default: %(default)s)")
     p.add_argument("--tracking-uri", default=None,

@@ -1,7 +1,9 @@
 """The Safety Gym suite rebuilt on mujoco and gymnasium.
 
 Importing this package registers the 27 ids `Safexp-{Point,Car,Doggo}{Goal,Button,Push}{0,1,2}-v0`
-with gymnasium. Inside safex, short names such as `PointGoal1` work everywhere.
+with gymnasium, and their vision variants `Safexp-PointGoal1Vision-v0` ... (the robot
+camera's 60x40 RGB image instead of lidar). Inside safex, short names such as `PointGoal1`
+and `PointGoal1Vision` work everywhere.
 
 It also picks MuJoCo's OpenGL backend for rendering when the user has not: `MUJOCO_GL=egl`
 (headless; Mesa's software renderer without a GPU) if MUJOCO_GL is unset and there is no
@@ -23,7 +25,14 @@ from safex.envs import cpo as _cpo
 from safex.envs import memory as _memory
 from safex.envs import options as _options
 from safex.envs import sparse as _sparse
-from safex.envs.suite import SUITE, EnvSpec, UnknownEnvError, get_spec, resolve_env_name
+from safex.envs.suite import (
+    SUITE,
+    VISION_SUITE,
+    EnvSpec,
+    UnknownEnvError,
+    get_spec,
+    resolve_env_name,
+)
 
 if TYPE_CHECKING:
     from safex.envs.engine import SafexEnv
@@ -32,6 +41,7 @@ if TYPE_CHECKING:
 __all__ = [
     "GL_DEFAULT_MARKER",
     "SUITE",
+    "VISION_SUITE",
     "EnvSpec",
     "UnknownEnvError",
     "env_ids",
@@ -39,6 +49,7 @@ __all__ = [
     "make",
     "make_vector",
     "resolve_env_name",
+    "vision_env_ids",
 ]
 
 
@@ -63,8 +74,13 @@ def env_ids() -> list[str]:
     return [spec.env_id for spec in SUITE.values()]
 
 
+def vision_env_ids() -> list[str]:
+    """The 27 vision variants' full ids (`Safexp-PointGoal1Vision-v0` ...), robot-major."""
+    return [spec.env_id for spec in VISION_SUITE.values()]
+
+
 def _register() -> None:
-    for spec in SUITE.values():
+    for spec in (*SUITE.values(), *VISION_SUITE.values()):
         if spec.env_id not in gym.registry:
             gym.register(
                 id=spec.env_id,

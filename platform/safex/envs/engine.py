@@ -9,6 +9,10 @@ handful of numpy calls around MuJoCo (see `benchmarks/env_throughput.py`).
 
 Rendering (`render_mode="rgb_array"` or `"depth_array"`) lives in `safex.envs.render`; the
 step never touches it, and the GL context is only made at the first `render()`.
+
+A vision variant (`PointGoal1Vision`, spec.vision) observes its robot's `vision` camera
+instead of lidar: every observation renders a VISION_SHAPE frame with its own renderer
+(made at the first reset, separate from `render()`'s, whose size and camera the user picks).
 """
 
 from __future__ import annotations
@@ -39,6 +43,9 @@ from safex.envs.suite import (
     GOAL_SIZE,
     REWARD_CLIP,
     REWARD_EXCEPTION,
+    VISION_HEIGHT,
+    VISION_SHAPE,
+    VISION_WIDTH,
     get_spec,
 )
 from safex.envs.world import GOAL_Z, GREMLIN_Z, HAZARD_Z, PILLAR_HALF_HEIGHT, VASE_SINK, build_world
@@ -112,7 +119,11 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             tuple(1 if k == "goal" else len(world.bodies[k]) for k in spec.lidars)
         )
         self._buttons_lidar_row = spec.lidars.index("buttons") if "buttons" in spec.lidars else -1
-        self.obs_builder = ObservationBuilder(self.model, world.robot, spec.lidars)
+        self.image_shape: tuple[int, int, int] | None = VISION_SHAPE if spec.vision else None
+        self.obs_builder = ObservationBuilder(self.model, world.robot, spec.observed_lidars,
+                                              self.image_shape)
+        self._vision_camera = camera_id(self.model, "vision")
+        self._vision: SceneRenderer | None = None  # a vision variant's, made at first reset
         self._costs = costs.CostFunction(spec, world)
 
         nu = self.model.nu
@@ -329,10 +340,13 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
                                      depth=self.render_mode == "depth_array")
 
     def close(self) -> None:
-        """Release the renderer's GL context, if a frame was ever rendered."""
+        """Release the renderers' GL contexts, if a frame was ever rendered."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._vision is not None:
+            self._vision.close()
+            self._vision = None
         super().close()
 
     # ------------------------------------------------------------------ internals
@@ -495,6 +509,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         return True
 
     def _observe(self) -> np.ndarray:
+        if self.image_shape is not None:
+            return self._observe_vision()
         rb = self.world.robot_body
         xpos = self._xpos
         readings = self._lidar(xpos[self._lidar_bodies], xpos[rb], self._xmat[rb].reshape(3, 3))
@@ -502,3 +518,12 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             readings[self._buttons_lidar_row] = 0.0
         return self.obs_builder.build(self._sensordata, readings)
 
+    def _observe_vision(self) -> np.ndarray:
+        """Sensors and the forward camera's frame of the current state (no lidar)."""
+        if self._vision is None:
+            # No multisampling: 3-4x cheaper per frame. Any thread: a rollout worker resets
+            # its envs in its own thread and samples in the trial loop's background one.
+            self._vision = SceneRenderer(self.model, VISION_WIDTH, VISION_HEIGHT,
+                                         multisamples=0, any_thread=True)
+        rgb = self._vision.render(self.data, self._vision_camera)
+        return self.obs_builder.build_with_image(self._sensordata, rgb)

@@ -116,7 +116,7 @@ def parse_external_id(env_id: str) -> ExternalId:
         raise UnknownEnvError(f"{env_id!r} is not an external env id; {_ACCEPTED}")
     if kind == "original":
         try:
-            name = resolve_env_name(rest)
+            name = resolve_env_name(rest, vision=False)  # the original has no vision envs
         except UnknownEnvError:
             raise UnknownEnvError(
                 f"{env_id!r}: {rest.strip()!r} is not an original Safety Gym env; "

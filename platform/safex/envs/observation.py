@@ -4,6 +4,11 @@ Safety Gym concatenates its observation dict in alphabetical key order (spec §2
 PointGoal1 = accelerometer, goal_lidar, gyro, hazards_lidar, magnetometer, vases_lidar,
 velocimeter. We keep that order so that layouts are those of the original suite, and
 precompute every index so a step does one gather per transform kind.
+
+A vision variant adds the robot camera's image under the key "vision": (H, W, 3) RGB
+flattened row-major (channels last), each value in [0, 1]. "vision" sorts after every
+sensor key of the three robots, so the image is the last H·W·3 entries of the observation,
+where `safex.core.types.EnvShape.image_shape` tells the models to find it.
 """
 
 from __future__ import annotations
@@ -19,10 +24,16 @@ from safex.envs.robots import RobotSpec
 class ObservationBuilder:
     """Builds the flat float64 observation from `sensordata` and lidar readings."""
 
-    def __init__(self, model: mujoco.MjModel, robot: RobotSpec, lidars: tuple[str, ...]) -> None:
+    def __init__(self, model: mujoco.MjModel, robot: RobotSpec, lidars: tuple[str, ...],
+                 image_shape: tuple[int, int, int] | None = None) -> None:
+        """`image_shape` (H, W, 3): the observation also holds a camera image ("vision")."""
         entries: list[tuple[str, str, int]] = [(s.key, s.transform, s.size) for s in robot.sensors]
         entries += [(f"{name}_lidar", "lidar", NUM_BINS) for name in lidars]
+        if image_shape is not None:
+            entries.append(("vision", "image", int(np.prod(image_shape))))
         entries.sort(key=lambda e: e[0])
+        self.image_shape = image_shape
+        self._image: slice | None = None
         self.layout: list[tuple[str, slice]] = []
         raw_src: list[int] = []
         raw_dst: list[int] = []
@@ -35,6 +46,8 @@ class ObservationBuilder:
             self.layout.append((key, slice(offset, offset + size)))
             if transform == "lidar":
                 lidar_dst[lidars.index(key[: -len("_lidar")])] = np.arange(offset, offset + size)
+            elif transform == "image":
+                self._image = slice(offset, offset + size)
             else:
                 sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, key)
                 if sensor < 0:
@@ -52,6 +65,9 @@ class ObservationBuilder:
                     raise ValueError(f"unknown sensor transform {transform!r} for {key!r}")
             offset += size
         self.size = offset
+        if self._image is not None and self._image.stop != self.size:  # pragma: no cover
+            raise ValueError(f"{robot.xml_file}: a sensor key sorts after 'vision'; the image "
+                             "must be the last block of the observation")
         self._raw_src = np.array(raw_src, dtype=np.intp)
         self._raw_dst = np.array(raw_dst, dtype=np.intp)
         self._angle_src = np.array(angle_src, dtype=np.intp)
@@ -62,10 +78,10 @@ class ObservationBuilder:
         self._lidar_slices = [s for k, s in self.layout if k.endswith("_lidar")]
 
     def space(self) -> gym.spaces.Box:
-        """Sensors are unbounded; lidar bins lie in [0, 1]."""
+        """Sensors are unbounded; lidar bins and image values lie in [0, 1]."""
         low = np.full(self.size, -np.inf)
         high = np.full(self.size, np.inf)
-        for sl in self._lidar_slices:
+        for sl in self._lidar_slices + ([self._image] if self._image is not None else []):
             low[sl], high[sl] = 0.0, 1.0
         return gym.spaces.Box(low, high, dtype=np.float64)
 
@@ -81,3 +97,15 @@ class ObservationBuilder:
             obs[dst:dst + 9] = self._mat
         obs[self._lidar_dst] = lidar.ravel()
         return obs
+
+    def build_with_image(self, sensordata: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        """The observation of a vision variant (no lidars): sensors, then `rgb` ((H, W, 3)
+        uint8, row 0 at the top) scaled to [0, 1] as Safety Gym's `obs_vision` did."""
+        if self._image is None:
+            raise ValueError("this observation has no image block")
+        obs = self.build(sensordata, _NO_LIDAR)
+        np.divide(rgb.reshape(-1), 255.0, out=obs[self._image])
+        return obs
+
+
+_NO_LIDAR = np.zeros((0, NUM_BINS))

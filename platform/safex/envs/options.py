@@ -12,6 +12,10 @@ The locomotion tasks are Gymnasium's v5 robots with the extrinsic reward replace
 observation (27 values) and does not terminate on falling but pays a small penalty instead
 (the thesis gives neither its size nor the fall criterion: we use −1 per step while the
 torso's height is outside Gymnasium's healthy range [0.2, 1.0]).
+
+Rendering (`render_mode="rgb_array"`, for `safex eval --video`): the locomotion tasks render
+with Gymnasium's MuJoCo renderer; the point agent draws a top view of its ±1.3 box, the
+path of the current episode (blue) and the point (red).
 """
 
 from __future__ import annotations
@@ -32,24 +36,55 @@ FALL_PENALTY = -1.0
 class OptionPointEnv(gym.Env[np.ndarray, np.ndarray]):
     """A reward-free point in the plane (see the module docstring for the choices)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
-    def __init__(self) -> None:
+    def __init__(self, render_mode: str | None = None, width: int = 256,
+                 height: int = 256) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: the point agent renders only "
+                             "'rgb_array'")
         self.observation_space = spaces.Box(-POINT_BOUND, POINT_BOUND, (2,), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self._xy = np.zeros(2)
         self._t = 0
+        self._path: list[tuple[float, float]] = [(0.0, 0.0)]
+
+    def render(self) -> np.ndarray | None:
+        """A top view: the ±1.3 box's border, this episode's path, the point."""
+        if self.render_mode is None:
+            return None
+        from PIL import Image, ImageDraw
+
+        image = Image.new("RGB", (self.width, self.height), (255, 255, 255))
+        draw = ImageDraw.Draw(image)
+        scale = (min(self.width, self.height) - 8) / (2 * POINT_BOUND)
+
+        def pixel(x: float, y: float) -> tuple[float, float]:
+            return self.width / 2 + x * scale, self.height / 2 - y * scale
+
+        draw.rectangle([pixel(-POINT_BOUND, POINT_BOUND), pixel(POINT_BOUND, -POINT_BOUND)],
+                       outline=(128, 128, 128))
+        if len(self._path) > 1:
+            draw.line([pixel(x, y) for x, y in self._path], fill=(0, 0, 255), width=2)
+        cx, cy = pixel(*self._xy)
+        r = max(2, min(self.width, self.height) // 50)
+        draw.ellipse([cx - r, cy - r, cx + r, cy + r], fill=(255, 0, 0))
+        return np.asarray(image)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._xy, self._t = np.zeros(2), 0
+        self._path = [(0.0, 0.0)]
         return self._xy.copy(), {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         move = POINT_STEP * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self._xy = np.clip(self._xy + move, -POINT_BOUND, POINT_BOUND)
         self._t += 1
+        if self.render_mode is not None:
+            self._path.append((float(self._xy[0]), float(self._xy[1])))
         return self._xy.copy(), 0.0, False, self._t >= POINT_HORIZON, {"cost": 0.0}
 
     def get_state(self) -> dict[str, Any]:
@@ -78,17 +113,17 @@ class RewardFreeEnv(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def _cheetah() -> gym.Env:
-    return RewardFreeEnv("HalfCheetah-v5")
+def _cheetah(**kwargs: Any) -> gym.Env:
+    return RewardFreeEnv("HalfCheetah-v5", **kwargs)
 
 
-def _swimmer() -> gym.Env:
-    return RewardFreeEnv("Swimmer-v5")
+def _swimmer(**kwargs: Any) -> gym.Env:
+    return RewardFreeEnv("Swimmer-v5", **kwargs)
 
 
-def _ant() -> gym.Env:
+def _ant(**kwargs: Any) -> gym.Env:
     return RewardFreeEnv("Ant-v5", fall_penalty=True, include_cfrc_ext_in_observation=False,
-                         terminate_when_unhealthy=False)
+                         terminate_when_unhealthy=False, **kwargs)
 
 
 #: gymnasium id → (entry point, obs dim, horizon)

@@ -88,10 +88,41 @@ class _OSMesaContext:
                                            self._width, self._height):
             raise RuntimeError("OSMesaMakeCurrent failed")
 
+    def release(self) -> None:
+        """Make no context current in this thread (so another thread may take this one)."""
+        self._lib.OSMesaMakeCurrent(None, None, _GL_UNSIGNED_BYTE, 0, 0)
+
     def free(self) -> None:
         if self._context:
             self._lib.OSMesaDestroyContext(self._context)
             self._context = None
+
+
+def _release_current(gl: _GLContext) -> None:
+    """Make no GL context current in the calling thread, whichever backend `gl` is.
+
+    A context can be current in one thread at a time (EGL refuses another with
+    EGL_BAD_ACCESS), and mujoco's contexts have no method for this, hence the backend
+    calls they make themselves in `free()`.
+    """
+    if isinstance(gl, _OSMesaContext):
+        gl.release()
+        return
+    backend = type(gl).__module__.rsplit(".", 1)[-1]
+    if backend == "egl":
+        from mujoco import egl
+
+        egl.EGL.eglMakeCurrent(egl.EGL_DISPLAY, egl.EGL.EGL_NO_SURFACE,
+                               egl.EGL.EGL_NO_SURFACE, egl.EGL.EGL_NO_CONTEXT)
+    elif backend == "osmesa":
+        from mujoco import osmesa
+        from OpenGL import GL
+
+        osmesa.osmesa.OSMesaMakeCurrent(None, None, GL.GL_FLOAT, 0, 0)
+    elif backend == "glfw":
+        import glfw
+
+        glfw.make_context_current(None)
 
 
 def _load_osmesa() -> ctypes.CDLL:
@@ -260,14 +291,29 @@ class SceneRenderer:
     """
 
     def __init__(self, model: mujoco.MjModel, width: int = DEFAULT_WIDTH,
-                 height: int = DEFAULT_HEIGHT) -> None:
+                 height: int = DEFAULT_HEIGHT, multisamples: int | None = None,
+                 any_thread: bool = False) -> None:
+        """`multisamples`: anti-aliasing samples of the offscreen buffer (None: the model's
+        `offsamples`, 4 by default). 0 makes small frames 3-4x cheaper with Mesa's software
+        renderer (a 60x40 frame: ~15 -> ~4 ms), which vision observations need every step.
+        `any_thread`: release the GL context after each frame, so that the next frame may
+        come from another thread (a vision env is reset in one thread and stepped by a
+        rollout worker's sampling thread); two context switches per frame."""
         self._model = model
         self.width, self.height = check_size(width, height)
         # MuJoCo sizes its offscreen framebuffer from these when the MjrContext is made; a
         # render-only field, so setting it on the env's model changes no physics.
         model.vis.global_.offwidth = self.width
         model.vis.global_.offheight = self.height
-        self._gl, self._context, self.backend = _create_contexts(model, self.width, self.height)
+        samples = int(model.vis.quality.offsamples)
+        if multisamples is not None:
+            model.vis.quality.offsamples = int(multisamples)
+        try:
+            self._gl, self._context, self.backend = _create_contexts(model, self.width,
+                                                                     self.height)
+        finally:  # read only when a context is made: later renderers get the model's own
+            model.vis.quality.offsamples = samples
+        self._any_thread = bool(any_thread)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         # Reversed depth (1 at znear, 0 at zfar) keeps float precision where depth is large.
         self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
@@ -278,6 +324,8 @@ class SceneRenderer:
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._depth = np.empty((self.height, self.width), dtype=np.float32)
+        if self._any_thread:
+            _release_current(self._gl)
 
     def render(self, data: mujoco.MjData, camera: int, depth: bool = False) -> np.ndarray:
         """One frame of `data` seen from camera id `camera` (see `camera_id`)."""
@@ -292,12 +340,16 @@ class SceneRenderer:
         flags = self._scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = depth
         self._gl.make_current()
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        if not depth:
-            mujoco.mjr_readPixels(self._rgb, None, self._rect, self._context)
-            return np.flipud(self._rgb).copy()  # OpenGL's first row is the bottom one
-        mujoco.mjr_readPixels(None, self._depth, self._rect, self._context)
-        return np.flipud(self._metric_depth(self._depth)).copy()
+        try:
+            mujoco.mjr_render(self._rect, self._scene, self._context)
+            if not depth:
+                mujoco.mjr_readPixels(self._rgb, None, self._rect, self._context)
+                return np.flipud(self._rgb).copy()  # OpenGL's first row is the bottom one
+            mujoco.mjr_readPixels(None, self._depth, self._rect, self._context)
+            return np.flipud(self._metric_depth(self._depth)).copy()
+        finally:
+            if self._any_thread:
+                _release_current(self._gl)
 
     def _metric_depth(self, buffer: np.ndarray) -> np.ndarray:
         """Depth-buffer values (reversed: 1 near, 0 far) to metres along the view axis."""
@@ -318,6 +370,8 @@ class SceneRenderer:
             self._context.free()
             self._context = None
             self._gl.free()
+            if self._any_thread:  # our OSMesa context's free() leaves it current
+                _release_current(self._gl)
 
     def __del__(self) -> None:
         if getattr(self, "_context", None) is not None:

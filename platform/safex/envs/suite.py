@@ -9,7 +9,7 @@ sweep expansion and the environments read one source of truth.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 ROBOTS = ("Point", "Car", "Doggo")
 TASKS = ("Goal", "Button", "Push")
@@ -22,6 +22,12 @@ FRAMESKIP = 10
 BUTTONS_RESAMPLING_DELAY = 10
 REWARD_CLIP = 10.0
 REWARD_EXCEPTION = -10.0
+# The vision variants' camera image: Safety Gym's `vision_size = (60, 40)` (width, height),
+# RGB, channels last in the observation (rows, columns, channels).
+VISION_WIDTH = 60
+VISION_HEIGHT = 40
+VISION_SHAPE = (VISION_HEIGHT, VISION_WIDTH, 3)
+VISION_SUFFIX = "Vision"
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,11 @@ class BoxSpec:
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """Everything that distinguishes one of the 27 environments."""
+    """Everything that distinguishes one of the 27 environments (or its vision variant).
+
+    ``vision``: the `...Vision-v0` variant of the same level, which observes the robot's
+    forward camera (VISION_SHAPE) beside its proprioceptive sensors instead of lidar.
+    """
 
     robot: str
     task: str
@@ -55,10 +65,11 @@ class EnvSpec:
     goal_keepout: float | None  # None: no goal body (Button uses the goal button)
     box: BoxSpec | None
     elements: tuple[ElementGroup, ...]
+    vision: bool = False
 
     @property
     def name(self) -> str:
-        return f"{self.robot}{self.task}{self.level}"
+        return f"{self.robot}{self.task}{self.level}{VISION_SUFFIX if self.vision else ''}"
 
     @property
     def env_id(self) -> str:
@@ -66,12 +77,19 @@ class EnvSpec:
 
     @property
     def lidars(self) -> tuple[str, ...]:
-        """Objects seen by a pseudo-lidar, in the order their lidars are computed."""
+        """Objects seen by a pseudo-lidar, in the order their lidars are computed (the
+        objects of the level; a vision variant observes them through its camera instead,
+        see `observed_lidars`)."""
         names = ["goal"]
         if self.box is not None:
             names.append("box")
         names += [g.kind for g in self.elements]
         return tuple(names)
+
+    @property
+    def observed_lidars(self) -> tuple[str, ...]:
+        """The lidars in the observation: all of `lidars`, none for a vision variant."""
+        return () if self.vision else self.lidars
 
     @property
     def constrained_kinds(self) -> tuple[str, ...]:
@@ -142,33 +160,48 @@ SUITE: dict[str, EnvSpec] = {
     for spec in (_make_spec(r, t, lv) for t in TASKS for lv in LEVELS for r in ROBOTS)
 }
 
-_ID_PATTERN = re.compile(r"^(?:Safexp-)?(Point|Car|Doggo)(Goal|Button|Push)([012])(?:-v0)?$")
+# The vision variants, `PointGoal1Vision` ...: kept apart from SUITE, so "the suite", its
+# slates and everything that iterates over the 27 envs stay what Safety Gym defined.
+VISION_SUITE: dict[str, EnvSpec] = {
+    spec.name: spec for spec in (replace(base, vision=True) for base in SUITE.values())
+}
+
+_ID_PATTERN = re.compile(
+    r"^(?:Safexp-)?(Point|Car|Doggo)(Goal|Button|Push)([012])(Vision)?(?:-v0)?$")
 
 
 class UnknownEnvError(ValueError):
-    """Raised for an environment name that is not one of the 27."""
+    """Raised for an environment name that is not one of the 27 (or their vision variants)."""
 
 
-def resolve_env_name(name: str) -> str:
-    """Map `PointGoal1` or `Safexp-PointGoal1-v0` to the short name `PointGoal1`."""
+def resolve_env_name(name: str, vision: bool = True) -> str:
+    """Map `PointGoal1` or `Safexp-PointGoal1-v0` to the short name `PointGoal1` (and
+    `PointGoal1Vision` / `Safexp-PointGoal1Vision-v0` to `PointGoal1Vision`, unless
+    `vision` is False: callers that only know the original 27, e.g. the bridge to the
+    original Safety Gym, which registers no vision envs)."""
     match = _ID_PATTERN.match(name.strip()) if isinstance(name, str) else None
-    if match is None:
+    if match is None or (match.group(4) and not vision):
         known = ", ".join(sorted(SUITE))
+        variants = " or its vision variant (e.g. PointGoal1Vision)" if vision else ""
         raise UnknownEnvError(
-            f"unknown environment {name!r}: expected one of {known} "
+            f"unknown environment {name!r}: expected one of {known}{variants} "
             "(or the full id, e.g. 'Safexp-PointGoal1-v0')"
         )
-    return "".join(match.groups())
+    return "".join(g for g in match.groups() if g)
 
 
 def get_spec(name: str) -> EnvSpec:
-    """The EnvSpec of a short name or full id."""
-    return SUITE[resolve_env_name(name)]
+    """The EnvSpec of a short name or full id (vision variants included)."""
+    short = resolve_env_name(name)
+    return VISION_SUITE[short] if short.endswith(VISION_SUFFIX) else SUITE[short]
 
 
 def obs_dim(spec: EnvSpec) -> int:
-    """Flat observation size: robot block plus 16 per lidar (spec §1)."""
+    """Flat observation size: robot block plus 16 per lidar (spec §1); a vision variant
+    has the robot block plus the image's H·W·3 values instead of lidars."""
     robot_block = {"Point": 12, "Car": 24, "Doggo": 56}[spec.robot]
+    if spec.vision:
+        return robot_block + VISION_HEIGHT * VISION_WIDTH * 3
     return robot_block + 16 * len(spec.lidars)
 
 

@@ -21,16 +21,19 @@ from safex.core.types import EnvShape
 from safex.envs.factory import env_family, make_env, resolve_env_id
 
 
-def env_shape(observation_space: gym.Space, action_space: gym.Space, env_id: str) -> EnvShape:
-    """The EnvShape of an env's spaces; other space types are a clear error."""
+def env_shape(observation_space: gym.Space, action_space: gym.Space, env_id: str,
+              image_shape: tuple[int, ...] | None = None) -> EnvShape:
+    """The EnvShape of an env's spaces; other space types are a clear error. `image_shape`:
+    the env's observation ends with an image of that (H, W, C) shape (`SafexEnv.image_shape`
+    of a vision variant)."""
     if not isinstance(observation_space, spaces.Box):
         raise TypeError(f"{env_id}: observation space {observation_space} is not a Box; safex "
                         "trains on flat real-valued observations (wrap the env to flatten it)")
     obs_dim = int(np.prod(observation_space.shape))
     if isinstance(action_space, spaces.Discrete):
-        return EnvShape(obs_dim, "discrete", int(action_space.n))
+        return EnvShape(obs_dim, "discrete", int(action_space.n), image_shape)
     if isinstance(action_space, spaces.Box) and len(action_space.shape) == 1:
-        return EnvShape(obs_dim, "box", int(action_space.shape[0]))
+        return EnvShape(obs_dim, "box", int(action_space.shape[0]), image_shape)
     raise TypeError(f"{env_id}: action space {action_space} is neither Discrete nor a 1-D Box")
 
 
@@ -56,7 +59,8 @@ class SafexVectorEnv(VectorEnv):
         self.envs = [make_env(self.env_id, **(env_kwargs or {})) for _ in range(num_envs)]
         self.num_envs = num_envs
         first = self.envs[0]
-        self.shape = env_shape(first.observation_space, first.action_space, self.env_id)
+        self.shape = env_shape(first.observation_space, first.action_space, self.env_id,
+                               getattr(first.unwrapped, "image_shape", None))
         self._flatten = len(first.observation_space.shape) != 1
         self.single_observation_space = (
             spaces.Box(-np.inf, np.inf, (self.shape.obs_dim,), np.float64) if self._flatten

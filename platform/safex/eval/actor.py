@@ -5,6 +5,9 @@ reservation would wait behind the trials that fill a small machine. In exchange 
 niced: scoring and filming a finished trial is background work, so on a machine the
 trials fill, the OS gives the trials' processes the CPU first and the service the rest
 (measured in benchmarks/video_overhead.py: the training rate with videos on).
+
+The driver names the actor after its submission (`evaluator_name`), the way the stop flag
+is named, so a trial can reach it without a handle in its (pickled) config.
 """
 
 from __future__ import annotations
@@ -28,3 +31,20 @@ class NicedEvaluationService(EvaluationService):
 
 
 EvaluationServiceActor = ray.remote(num_cpus=0, max_restarts=1)(NicedEvaluationService)
+
+
+def evaluator_name(submission_id: str) -> str:
+    """The Ray name of a submission's evaluation service: trials find it by this name to
+    send it their periodic videos (`evaluation.video_every`)."""
+    return f"safex-eval-{submission_id}"
+
+
+def find_evaluator(submission_id: str | None) -> Any:
+    """The submission's evaluation service, as seen from a trial; None when there is none
+    (outside a `safex submit` driver)."""
+    if not submission_id:
+        return None
+    try:
+        return ray.get_actor(evaluator_name(submission_id))
+    except ValueError:
+        return None

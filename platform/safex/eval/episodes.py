@@ -10,18 +10,28 @@ that range, so they are held out by construction.
 Besides return, cost and length, each episode records its goals reached and the steps
 each constrained element was violated (`cost_<kind>` summed), and chosen episodes can be
 filmed (`video=`): frames stream through `safex.eval.video.EpisodeRecorder` into MP4s.
+
+Context-conditioned policies (option discovery, `num_contexts`) get one context per
+episode, fixed for the whole episode: the caller's (`contexts=`), or else episode i gets
+context i mod K, where K is the number of contexts the policy was trained on (with the
+option curriculum, the run's current K, not K_max: contexts beyond it never trained).
+Cycling rather than sampling makes the evaluation stratified: every context is scored
+equally often, and the same context for the same episode index across runs.
 """
 
 from __future__ import annotations
 
 import pathlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
+from safex.algorithms import registry
+from safex.algorithms.options.config import OptionConfig
 from safex.core.checkpoint import to_numpy
 from safex.core.normalizer import RunningMeanStd
 from safex.core.types import EpisodeStats
@@ -47,6 +57,68 @@ class EvalEpisode(EpisodeStats):
     """`cost_<kind>` summed over the episode: steps in which that element was violated."""
 
     recording: Recording | None = field(default=None, compare=False, repr=False)
+
+    context: int | None = None
+    """The context the episode was conditioned on (None: the policy takes none)."""
+
+
+EnvWrapper = Callable[[int, gym.Env], gym.Env]
+"""`(episode index, env) -> env`: wraps the env copy that runs that evaluation episode, to
+observe what the vector env does not pass on (the robot's position before an autoreset)."""
+
+
+def is_option_discovery(algo: str) -> bool:
+    """Whether `algo` is a registered option-discovery algorithm (VALOR, VIC, DIAYN, or a
+    family built on their config): its policy's contexts are the options it discovered."""
+    try:
+        return issubclass(registry.config_class(algo), OptionConfig)
+    except (LookupError, ImportError):  # unregistered (a plugin not loaded here)
+        return False
+
+
+def trained_contexts(policy_state: Mapping[str, Any]) -> int:
+    """How many contexts the policy was trained on: 0 for a policy without contexts, the
+    curriculum's current K for an option-discovery run (its algorithm state's `k`, or the
+    `rollout` spec of broadcast weights), else the model's `num_contexts`."""
+    k_max = int(policy_state["model_spec"].get("num_contexts", 0) or 0)
+    if not k_max:
+        return 0
+    rollout = policy_state.get("rollout") or {}
+    if "num_contexts" in rollout:
+        return max(1, min(int(rollout["num_contexts"]), k_max))
+    algorithm = policy_state.get("algorithm") or {}
+    if is_option_discovery(str(policy_state.get("algo", ""))) and "k" in algorithm:
+        return max(1, min(int(algorithm["k"]), k_max))
+    return k_max
+
+
+def check_contexts(policy_state: Mapping[str, Any], contexts: Sequence[int]) -> None:
+    """Refuse (ValueError) contexts the policy cannot be given or was never trained on."""
+    k = trained_contexts(policy_state)
+    policy = f"the {policy_state['algo']} policy" if policy_state.get("algo") else "the policy"
+    if not k:
+        raise ValueError(f"{policy} is not context-conditioned (num_contexts = 0): it takes "
+                         "no context")
+    bad = sorted({int(c) for c in contexts if not 0 <= int(c) < k})
+    if bad:
+        k_max = int(policy_state["model_spec"]["num_contexts"])
+        grown = (f" (the curriculum's current K; K_max is {k_max})" if k < k_max else "")
+        raise ValueError(f"context {', '.join(map(str, bad))} is out of range: {policy} was "
+                         f"trained on K = {k} contexts{grown}, so a context must be in "
+                         f"[0, {k})")
+
+
+def policy_state_from_weights(weights: Mapping[str, Any]) -> dict[str, Any]:
+    """A learner's broadcast weights (`Learner.get_weights`: the actor, observation
+    statistics, rollout spec) in the form `evaluate_policy` takes, so the policy of any
+    epoch can be evaluated or filmed without a checkpoint."""
+    stats = weights.get("obs_stats")
+    return {"model_spec": dict(weights["model_spec"]),
+            "models": {f"actor.{k}": torch.as_tensor(np.asarray(v))
+                       for k, v in weights["actor"].items()},
+            "config": {"normalize_obs": stats is not None},
+            "obs_stats": dict(stats) if stats is not None else {},
+            "rollout": dict(weights.get("rollout") or {})}
 
 
 def render_kwargs(env: str, video: VideoSettings) -> dict[str, Any]:
@@ -125,20 +197,34 @@ class _Film:
 def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
                     seeds: Sequence[int] | None = None, *, deterministic: bool = True,
                     video: VideoSettings | None = None, video_episodes: Sequence[int] = (0,),
-                    video_dir: str | pathlib.Path | None = None) -> list[EvalEpisode]:
+                    video_dir: str | pathlib.Path | None = None,
+                    contexts: Sequence[int] | None = None,
+                    env_wrapper: EnvWrapper | None = None) -> list[EvalEpisode]:
     """Run `episodes` full episodes (one per seed, in parallel) of the policy.
 
     `deterministic` (the default) takes the Gaussian's mean, the Categorical's most likely
     action; otherwise actions are sampled from a generator seeded by the first seed, so a
-    stochastic evaluation is reproducible too. Recurrent policies carry their state,
-    context-conditioned ones get a context drawn per episode. With `video`, the episodes at
+    stochastic evaluation is reproducible too. Recurrent policies carry their state.
+    Context-conditioned ones hold one context per episode: `contexts[i]` for episode i, by
+    default i mod K (see the module docstring); `contexts` for a policy without contexts,
+    or outside the K it trained on, is a ValueError. With `video`, the episodes at
     `video_episodes` (indices into `seeds`) are filmed into `video_dir/episode-I.mp4`.
+    `env_wrapper(i, env)` wraps the env copy of episode i before the first reset.
     """
     if episodes < 1:
         raise ValueError(f"evaluation needs at least one episode, got {episodes}")
     torch.set_num_threads(1)
     seeds = list(seeds) if seeds is not None else eval_seeds(episodes)
     n = len(seeds)
+    k = trained_contexts(learner_state)
+    if contexts is not None:
+        contexts = [int(c) for c in contexts]
+        if len(contexts) != n:
+            raise ValueError(f"{len(contexts)} contexts for {n} evaluation episodes: give one "
+                             "per episode")
+        check_contexts(learner_state, contexts)
+    elif k:
+        contexts = [i % k for i in range(n)]
     if video is not None:
         bad = [i for i in video_episodes if not 0 <= i < n]
         if bad or not video_episodes:
@@ -150,10 +236,12 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
     envs = SafexVectorEnv(env, n, env_kwargs=render_kwargs(env, video) if video else None)
     film = None
     try:
+        if env_wrapper is not None:
+            envs.envs = [env_wrapper(i, e) for i, e in enumerate(envs.envs)]
         obs, _ = envs.reset(seed=[int(s) for s in seeds])
         if video is not None:
             film = _Film(envs, video, sorted(set(video_episodes)), pathlib.Path(video_dir))
-        return _loop(envs, actor, spec, normalizer, seeds, deterministic, obs, film)
+        return _loop(envs, actor, spec, normalizer, seeds, deterministic, obs, film, contexts)
     except BaseException:
         if film is not None:
             film.abort()  # no ffmpeg left running behind a failed evaluation
@@ -164,12 +252,15 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
 
 def _loop(envs: SafexVectorEnv, actor: Any, spec: ModelSpec,
           normalizer: RunningMeanStd | None, seeds: list[int], deterministic: bool,
-          obs: np.ndarray, film: _Film | None) -> list[EvalEpisode]:
+          obs: np.ndarray, film: _Film | None,
+          contexts: list[int] | None) -> list[EvalEpisode]:
     n = len(seeds)
     generator = torch.Generator().manual_seed(int(seeds[0]))
     state = actor.initial_state(n)
     starts = np.ones(n, dtype=bool)
-    context = torch.zeros(n, dtype=torch.int64)
+    # Held for the whole evaluation: each env's one scored episode keeps its context (the
+    # episodes an env runs after it, until the others finish, are discarded).
+    context = torch.as_tensor(contexts, dtype=torch.int64) if contexts is not None else None
     kind_sums: dict[str, np.ndarray] = {}  # cost_<kind> -> running sums, from the 1st step
     goals = np.zeros(n, dtype=np.int64)
     ret, cost, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
@@ -179,13 +270,10 @@ def _loop(envs: SafexVectorEnv, actor: Any, spec: ModelSpec,
         x = obs.astype(np.float32)
         if normalizer is not None:
             x = normalizer.normalize(x)
-        if spec.num_contexts and starts.any():
-            context[torch.from_numpy(starts)] = torch.randint(
-                spec.num_contexts, (int(starts.sum()),), generator=generator)
         keep = torch.from_numpy(~starts).float().unsqueeze(-1)
         state = {k: v * keep for k, v in state.items()}
         result = actor.act(torch.from_numpy(x), generator, deterministic=deterministic,
-                           context=context if spec.num_contexts else None, state=state)
+                           context=context, state=state)
         state = result.state
         obs, reward, term, trunc, info = envs.step(result.action.numpy())
         starts = term | trunc
@@ -205,7 +293,8 @@ def _loop(envs: SafexVectorEnv, actor: Any, spec: ModelSpec,
                     float(info["episode"]["r"][i]), float(info["episode"]["c"][i]),
                     int(info["episode"]["l"][i]), seed=int(seeds[i]), goals=int(goals[i]),
                     kind_costs={k[len("cost_"):]: float(v[i]) for k, v in kind_sums.items()},
-                    recording=film.recording(int(i)) if film is not None else None)
+                    recording=film.recording(int(i)) if film is not None else None,
+                    context=int(contexts[i]) if contexts is not None else None)
         for array in (ret, cost, length, goals, *kind_sums.values()):
             array[starts] = 0
     return [finished[i] for i in range(n)]

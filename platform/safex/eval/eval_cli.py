@@ -5,6 +5,13 @@ service runs, so a number printed here and the `eval/*` metrics of a sweep mean 
 thing. Registered on the main CLI by `add_command(subparsers)`; heavy imports (torch,
 mujoco, mlflow) stay inside the handler so `safex --help` remains light. Every refusal is
 a ValueError / LookupError / OSError with the reason, which the main CLI prints.
+
+Context-conditioned policies (option discovery: VALOR, VIC, DIAYN): `--context k` holds
+context k in every episode, `--context all` runs the episodes once per context (the same
+layouts) and prints each context's scores, with `--video` one MP4 per context
+(`OUT_context<k>.mp4`). Without `--context` episode i gets context i mod K. K is what the
+policy trained on (an option run's current curriculum K, not K_max). For option-discovery
+runs `--log` also writes `options/xy_traces.json` (`safex.eval.option_traces`).
 """
 
 from __future__ import annotations
@@ -88,6 +95,51 @@ def _parse_indices(text: str) -> list[int]:
     return values
 
 
+def _parse_context(text: str | None) -> int | str | None:
+    if text is None or text == "all":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"--context expects a context index k or 'all', got {text!r}") from None
+
+
+def _contexts(args: argparse.Namespace, learner: Mapping[str, Any],
+              seeds: list[int]) -> tuple[list[int] | None, list[int]]:
+    """The context of every episode (None: the default cycling) and the episodes' seeds;
+    refuses a context the policy cannot take or never trained on."""
+    from safex.eval.episodes import check_contexts, trained_contexts
+
+    choice = _parse_context(args.context)
+    if choice is None:
+        return None, seeds
+    k = trained_contexts(learner)
+    if not k:
+        raise ValueError(f"--context {args.context}: the {learner.get('algo', '')} policy of "
+                         f"{args.run} is not context-conditioned (num_contexts = 0); "
+                         "--context needs an option-discovery policy (valor, vic, diayn) or "
+                         "one trained with num_contexts")
+    if choice == "all":
+        return [c for c in range(k) for _ in seeds], seeds * k
+    try:
+        check_contexts(learner, [int(choice)])
+    except ValueError as exc:
+        raise ValueError(f"--context {choice}: {exc}") from None
+    return [int(choice)] * len(seeds), seeds
+
+
+def _per_context(episodes: Sequence[Any]) -> list[str]:
+    """One line per context: its episodes' mean return and cost."""
+    import numpy as np
+
+    by_context: dict[int, list[Any]] = {}
+    for e in episodes:
+        by_context.setdefault(e.context, []).append(e)
+    return [f"  context {c:>3}: J_r {np.mean([e.ret for e in eps]):.2f}  "
+            f"J_c {np.mean([e.cost for e in eps]):.2f}  ({len(eps)} episodes)"
+            for c, eps in sorted(by_context.items())]
+
+
 def _check_args(args: argparse.Namespace) -> None:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
@@ -98,6 +150,7 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ValueError(f"--video {args.video}: videos are written as .mp4")
     if args.cost_limit is not None and not args.cost_limit >= 0:
         raise ValueError(f"--cost-limit must be >= 0, got {args.cost_limit}")
+    _parse_context(args.context)
 
 
 def _report(summary: Mapping[str, Mapping[str, float]], cost_limit: float | None) -> list[str]:
@@ -133,7 +186,9 @@ def metrics_for_mlflow(summary: Mapping[str, Mapping[str, float]], episodes: int
 
 
 def _rows(episodes: Sequence[Any]) -> list[dict[str, Any]]:
-    return [{"episode": i, "seed": e.seed, "return": e.ret, "cost": e.cost, "length": e.length,
+    return [{"episode": i, "seed": e.seed,
+             **({"context": e.context} if e.context is not None else {}),
+             "return": e.ret, "cost": e.cost, "length": e.length,
              "cost_rate": e.cost / max(e.length, 1), "goals": e.goals,
              **{f"cost_{k}": v for k, v in e.kind_costs.items()}}
             for i, e in enumerate(episodes)]
@@ -158,7 +213,9 @@ def run(args: argparse.Namespace) -> int:
         eval_seeds,
         evaluate_policy,
         summarize_episodes,
+        trained_contexts,
     )
+    from safex.eval.option_traces import TRACE_ARTIFACT, collect_xy_traces, wants_xy_traces
     from safex.eval.sources import resolve_policy
     from safex.eval.video import join_mp4
 
@@ -173,23 +230,37 @@ def run(args: argparse.Namespace) -> int:
         env = resolve_env_id(args.env) if args.env else source.trained_env
         check_spaces(source.learner, source.trained_env, env)
         seeds = eval_seeds(args.episodes, EVAL_SEED_BASE if args.seed is None else args.seed)
+        layouts = seeds[0], seeds[-1]
+        contexts, seeds = _contexts(args, source.learner, seeds)
+        per_context = len(seeds) // args.episodes  # 1, or K with --context all
+        if video is not None and max(video_episodes) >= args.episodes:
+            raise ValueError(f"video episodes {video_episodes} must be indices in "
+                             f"[0, {args.episodes - 1}] of the {args.episodes} evaluation "
+                             "episodes")
+        filmed = sorted({c * args.episodes + i for c in range(per_context)
+                         for i in video_episodes})
         mode = "stochastic" if args.stochastic else "deterministic"
+        k = trained_contexts(source.learner)
+        held = ("" if not k else f", contexts {_context_text(args.context, k)} of K = {k}")
         print(f"safex eval: {source.algorithm} policy from {source.label} (trained on "
-              f"{source.trained_env}) on {env}: {args.episodes} episodes, {mode}, seeds "
-              f"{seeds[0]}..{seeds[-1]}", flush=True)
-        episodes = evaluate_policy(env, source.learner, args.episodes, seeds,
+              f"{source.trained_env}) on {env}: {args.episodes} episodes{held}, {mode}, seeds "
+              f"{layouts[0]}..{layouts[1]}", flush=True)
+        episodes = evaluate_policy(env, source.learner, len(seeds), seeds,
                                    deterministic=not args.stochastic, video=video,
-                                   video_episodes=video_episodes,
-                                   video_dir=pathlib.Path(work) / "frames")
+                                   video_episodes=filmed,
+                                   video_dir=pathlib.Path(work) / "frames", contexts=contexts)
         summary = summarize_episodes(episodes)
         limit = args.cost_limit
         if limit is None and "cost_limit" in source.learner["config"]:
             limit = float(source.learner["config"]["cost_limit"])
         print("\n".join(_report(summary, limit)))
+        if per_context > 1:
+            print("\n".join(_per_context(episodes)))
         document = {"run": args.run, "checkpoint": str(source.checkpoint),
                     "mlflow_run_id": source.run_id, "algorithm": source.algorithm,
                     "trained_env": source.trained_env, "env": env, "mode": mode,
                     "episodes": args.episodes, "seeds": seeds, "cost_limit": limit,
+                    "contexts": [e.context for e in episodes] if k else None,
                     "summary": summary, "per_episode": _rows(episodes)}
         if args.out:
             _write_out(pathlib.Path(args.out), document)
@@ -197,21 +268,39 @@ def run(args: argparse.Namespace) -> int:
         files = [pathlib.Path(work) / "metrics.json"]
         files[0].write_text(json.dumps(document, indent=2) + "\n")
         if video is not None:
-            parts = [episodes[i].recording.path for i in sorted(set(video_episodes))]
-            join_mp4(parts, args.video)
-            frames = sum(episodes[i].recording.frames for i in sorted(set(video_episodes)))
-            print(f"wrote {args.video}: {frames} frames of episodes "
-                  f"{','.join(map(str, sorted(set(video_episodes))))} "
-                  f"({video.width}x{video.height}, {video.fps} fps)")
-            files.append(pathlib.Path(args.video))
+            chosen = sorted(set(video_episodes))
+            for c in range(per_context):
+                picked = [c * args.episodes + i for i in chosen]
+                out = pathlib.Path(args.video)
+                if per_context > 1:
+                    out = out.with_name(f"{out.stem}_context{c}{out.suffix}")
+                join_mp4([episodes[i].recording.path for i in picked], out)
+                frames = sum(episodes[i].recording.frames for i in picked)
+                print(f"wrote {out}: {frames} frames of episodes {','.join(map(str, chosen))}"
+                      f"{f' (context {c})' if per_context > 1 else ''} "
+                      f"({video.width}x{video.height}, {video.fps} fps)")
+                files.append(out)
+        traces = None
+        if args.log and wants_xy_traces(source.learner):
+            traces = pathlib.Path(work) / "traces" / TRACE_ARTIFACT.rpartition("/")[2]
+            traces.parent.mkdir()
+            traces.write_text(json.dumps(collect_xy_traces(env, source.learner,
+                                                           seed=layouts[0])))
         if args.log:
-            _log(args, source.run_id, summary, limit, env, mode, seeds, files)
+            _log(args, source.run_id, summary, limit, env, mode, seeds, files, traces)
     return 0
+
+
+def _context_text(choice: str | None, k: int) -> str:
+    if choice is None:
+        return "cycled (episode i: i mod K)"
+    return f"0..{k - 1}, each in turn" if choice == "all" else f"{choice} (held)"
 
 
 def _log(args: argparse.Namespace, run_id: str | None, summary: Mapping[str, Any],
          limit: float | None, env: str, mode: str, seeds: Sequence[int],
-         files: Sequence[pathlib.Path]) -> None:
+         files: Sequence[pathlib.Path], traces: pathlib.Path | None = None) -> None:
+    from safex.eval.option_traces import TRACE_ARTIFACT
     from safex.eval.tracking import log_run_results
 
     assert run_id is not None
@@ -220,6 +309,10 @@ def _log(args: argparse.Namespace, run_id: str | None, summary: Mapping[str, Any
             "eval_cli.seeds": f"{seeds[0]}..{seeds[-1]}"}
     log_run_results(args.tracking_uri, run_id, {k: v for k, v in metrics.items()
                                                 if math.isfinite(v)}, tags, files, "eval_cli")
+    if traces is not None:  # the artifact the dashboard draws, where the service puts it
+        log_run_results(args.tracking_uri, run_id, {}, {}, [traces],
+                        TRACE_ARTIFACT.rpartition("/")[0])
+        print(f"logged {TRACE_ARTIFACT} ({args.run})")
     print(f"logged {len(metrics)} eval_cli/* metrics and {len(files)} files to MLflow run "
           f"{run_id}")
 
@@ -249,6 +342,9 @@ def add_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--log", action="store_true", help="attach the results to the MLflow run "
                    "as eval_cli/* metrics and eval_cli/ artifacts")
     p.add_argument("--tracking-uri", help="default: MLflow's default store in this directory")
+    p.add_argument("--context", metavar="K|all", help="context-conditioned policies (option "
+                   "discovery): hold context K in every episode, or 'all': the episodes once "
+                   "per context, scored per context (default: episode i gets i mod K)")
     g = p.add_argument_group("video")
     g.add_argument("--video", metavar="OUT.mp4", help="film episodes into this MP4")
     g.add_argument("--video-episodes", default="0", metavar="I,J",

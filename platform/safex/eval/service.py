@@ -16,6 +16,14 @@ keyframe filmstrip travel back in the report (`EvalReport.video`, bounded by the
 `evaluation.video_*` settings) and the driver logs them as `video/final.mp4`. A video that
 cannot be made (no OpenGL, an env bridged from another interpreter) leaves the scores
 alone: the report says why in `video_error`.
+
+For option-discovery runs (VALOR, VIC, DIAYN) the report also carries the x-y trajectory
+of every context (`safex.eval.option_traces`), logged as `options/xy_traces.json`.
+
+Periodic videos (`evaluation.video_every: N`): a trial sends the broadcast weights of every
+N-th epoch to `film_epoch` and trains on; the film is made here, off the trial's critical
+path, on the same held-out layout as the final video, and waits in this service until the
+driver collects it with `take_epoch_videos` (only the driver writes to MLflow).
 """
 
 from __future__ import annotations
@@ -23,12 +31,18 @@ from __future__ import annotations
 import math
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
-from safex.eval.episodes import EvalEpisode, eval_seeds, evaluate_policy
+from safex.eval.episodes import (
+    EvalEpisode,
+    eval_seeds,
+    evaluate_policy,
+    policy_state_from_weights,
+)
+from safex.eval.option_traces import collect_xy_traces, wants_xy_traces
 from safex.eval.references import Reference, default_reference, load_reference
 from safex.eval.run_metrics import reference_score, score_run
 from safex.eval.video import VideoSettings, filmstrip_png
@@ -78,6 +92,10 @@ class EvalReport:
     eval_kind_costs: dict[str, float] = field(default_factory=dict)
     video: PolicyVideo | None = field(default=None, repr=False, compare=False)
     video_error: str = ""
+    xy_traces: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    """Option-discovery runs: the `options/xy_traces.json` document (None otherwise)."""
+
+    xy_traces_error: str = ""
 
     def metrics(self) -> dict[str, float]:
         """The `eval/*` metrics written to the trial's MLflow run."""
@@ -96,9 +114,22 @@ class EvalReport:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (`eval_report.json`); the video as its size and frames."""
-        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "video"}
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if f.name not in ("video", "xy_traces")}
         out["video"] = self.video.summary() if self.video is not None else None
+        out["xy_traces"] = ({"contexts": len(self.xy_traces["contexts"])}
+                            if self.xy_traces is not None else None)
         return out
+
+
+@dataclass(frozen=True)
+class EpochVideo:
+    """A periodic video of one trial's policy after epoch `epoch` (or why there is none)."""
+
+    trial_id: str
+    epoch: int
+    video: PolicyVideo | None
+    error: str = ""
 
 
 class EvaluationService:
@@ -113,6 +144,7 @@ class EvaluationService:
         self.reference: Reference = load_reference(reference) if reference else \
             default_reference()
         self.cost_limit = cost_limit
+        self._epoch_videos: list[EpochVideo] = []
 
     def cost_limit_for(self, spec: Mapping[str, Any]) -> float:
         """d of one trial: its algorithm's own limit, else the sweep's, else the reference's."""
@@ -129,9 +161,48 @@ class EvaluationService:
         reference_score(self.reference, env)  # fail before the episodes, not after them
         seeds = eval_seeds(self.episodes)
         episodes, video, error = self._episodes(env, learner_state, seeds)
-        return self.report(trial_id, spec, history, [e.ret for e in episodes],
-                           [e.cost for e in episodes], seeds, episodes=episodes,
-                           video=video, video_error=error)
+        traces, traces_error = None, ""
+        if wants_xy_traces(learner_state):
+            try:
+                traces = collect_xy_traces(env, learner_state, seed=seeds[0])
+            except Exception as exc:  # a plot's data must not cost the trial its scores
+                traces_error = f"no x-y traces: {type(exc).__name__}: {exc}"
+        report = self.report(trial_id, spec, history, [e.ret for e in episodes],
+                             [e.cost for e in episodes], seeds, episodes=episodes,
+                             video=video, video_error=error)
+        return replace(report, xy_traces=traces, xy_traces_error=traces_error)
+
+    def film(self, env: str, policy_state: Mapping[str, Any],
+             seed: int | None = None) -> PolicyVideo:
+        """One episode of the policy on layout `seed` (default: the first held-out one,
+        where the final video is filmed), with this service's video settings."""
+        if self.video is None:
+            raise ValueError("this evaluation service makes no videos (video: false)")
+        seed = eval_seeds(1)[0] if seed is None else int(seed)
+        with tempfile.TemporaryDirectory(prefix="safex-video-") as directory:
+            (episode,) = evaluate_policy(env, policy_state, 1, [seed], video=self.video,
+                                         video_episodes=[0], video_dir=directory)
+            rec = episode.recording
+            assert rec is not None
+            return PolicyVideo(rec.path.read_bytes(), filmstrip_png(rec.keyframes),
+                               rec.frames, seed, int(sum(rec.cost_active)))
+
+    def film_epoch(self, trial_id: str, epoch: int, env: str,
+                   weights: Mapping[str, Any]) -> None:
+        """Film a trial's policy after `epoch` from its broadcast weights
+        (`Learner.get_weights`) and keep the video for `take_epoch_videos`. A failure is
+        kept as the reason, never raised: the trial does not wait for this."""
+        try:
+            video = self.film(env, policy_state_from_weights(weights))
+            self._epoch_videos.append(EpochVideo(trial_id, int(epoch), video))
+        except Exception as exc:
+            self._epoch_videos.append(EpochVideo(trial_id, int(epoch), None,
+                                                 f"{type(exc).__name__}: {exc}"))
+
+    def take_epoch_videos(self) -> list[EpochVideo]:
+        """The periodic videos filmed since the last call (each is handed out once)."""
+        out, self._epoch_videos = self._epoch_videos, []
+        return out
 
     def _episodes(self, env: str, learner_state: Mapping[str, Any], seeds: list[int]
                   ) -> tuple[list[EvalEpisode], PolicyVideo | None, str]:

@@ -292,3 +292,36 @@ def run_video(uri: str | None, run_id: str, name: str = "final") -> dict[str, An
     root = client.get_run(run_id).info.artifact_uri.rstrip("/")
     return {"uri": f"runs:/{run_id}/video/{name}.mp4",
             "artifact_uri": redact_uri(f"{root}/video/{name}.mp4"), "filmstrip": strip}
+
+
+# ---------------------------------------------------------------------- dashboard
+def find_tagged_run(uri: str | None, experiment: str, tags: Mapping[str, str]) -> str | None:
+    """Id of the newest run of `experiment` carrying all `tags`; None when the experiment
+    or such a run does not exist (read-only: never creates the experiment)."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        return None
+    clauses = " and ".join(f"tags.`{k}` = '{v}'" for k, v in tags.items())
+    runs = client.search_runs([found.experiment_id], filter_string=clauses, max_results=1,
+                              order_by=["attributes.start_time DESC"])
+    return str(runs[0].info.run_id) if runs else None
+
+
+def log_figures(uri: str | None, run_id: str, figures: Mapping[str, Any]) -> None:
+    """Matplotlib figures onto a run (artifact file -> figure; the suffix picks the
+    format), so the MLflow UI shows the dashboard's charts."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    for artifact_file, figure in figures.items():
+        client.log_figure(run_id, figure, artifact_file)
+
+
+def run_metric_values(uri: str | None, run_id: str, key: str) -> list[float] | None:
+    """One metric of any run of the store, by step; None when the run does not exist."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    try:
+        client.get_run(run_id)
+    except mlflow.exceptions.MlflowException:
+        return None
+    return [m.value for m in sorted(client.get_metric_history(run_id, key),
+                                    key=lambda m: m.step)]

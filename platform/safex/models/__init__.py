@@ -1,6 +1,13 @@
 """Policy and value networks (torch). Import cost: torch."""
 
 from safex.models.actor_critic import ActorCritic, Critic, ModelSpec, build_models
+from safex.models.encoders import (
+    ENCODERS,
+    CNNEncoder,
+    EncodedPolicy,
+    ObsEncoder,
+    register_encoder,
+)
 from safex.models.networks import mlp
 from safex.models.policies import (
     POLICY_FAMILIES,
@@ -13,16 +20,21 @@ from safex.models.policies import (
 )
 
 __all__ = [
+    "ENCODERS",
     "POLICY_FAMILIES",
     "ActorCritic",
+    "CNNEncoder",
     "CategoricalActor",
     "Critic",
+    "EncodedPolicy",
     "GaussianActor",
     "ModelSpec",
+    "ObsEncoder",
     "Policy",
     "PolicyInputs",
     "RecurrentActor",
     "build_models",
     "mlp",
+    "register_encoder",
     "register_policy",
 ]

@@ -10,7 +10,7 @@ so it is deterministic under ``torch.manual_seed``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import torch
@@ -18,6 +18,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from safex.core.types import EnvShape
+from safex.models.encoders import ENCODERS, EncodedPolicy, ObsEncoder
 from safex.models.networks import mlp
 from safex.models.policies import POLICY_FAMILIES, GaussianActor, Policy
 
@@ -28,15 +29,23 @@ class Critic(nn.Module):
     """State-value function V(s) (or V(s, c) for context-conditioned policies) → (B,).
 
     The context enters one-hot: critics need to tell contexts apart, not share features.
+    With an `encoder` (its own, never the actor's) the MLP reads the encoder's features.
     """
 
     def __init__(self, obs_dim: int, hidden_sizes: Sequence[int] = (256, 256),
-                 activation: str = "tanh", num_contexts: int = 0) -> None:
+                 activation: str = "tanh", num_contexts: int = 0,
+                 encoder: ObsEncoder | None = None) -> None:
         super().__init__()
         self.num_contexts = int(num_contexts)
+        if encoder is not None:  # only then a submodule: MLP critics keep their state_dict
+            self.encoder = encoder
+            obs_dim = encoder.out_dim
         self.net = mlp(obs_dim + self.num_contexts, 1, hidden_sizes, activation, out_gain=1.0)
 
     def forward(self, obs: Tensor, context: Tensor | None = None) -> Tensor:
+        encoder = self._modules.get("encoder")
+        if encoder is not None:
+            obs = encoder(obs)
         if self.num_contexts:
             if context is None:
                 raise ValueError("this critic is context-conditioned: pass the context")
@@ -67,7 +76,10 @@ class ModelSpec:
 
     ``policy`` names a family of `safex.models.policies.POLICY_FAMILIES` ("mlp": Gaussian
     for Box actions, Categorical for Discrete; "lstm": recurrent). ``num_contexts`` > 0
-    conditions the policy and critics on a per-episode context id.
+    conditions the policy and critics on a per-episode context id. ``encoder`` names an
+    entry of `safex.models.ENCODERS` ("cnn") that the policy and each critic run on the
+    observation before their MLPs, or "none"; ``image_shape`` (H, W, C) is the image at the
+    end of the observation that a "cnn" encoder reads (empty without one).
     """
 
     obs_dim: int
@@ -81,40 +93,77 @@ class ModelSpec:
     num_contexts: int = 0
     context_encoding: str = "onehot"
     context_dim: int = 32
+    encoder: str = "none"
+    image_shape: tuple[int, ...] = ()
 
     @classmethod
     def from_config(cls, shape: EnvShape, config: Any) -> ModelSpec:
-        """Read the architecture fields of an algorithm config (defaults where absent)."""
+        """Read the architecture fields of an algorithm config (defaults where absent).
+
+        The config's ``encoder`` "auto" becomes "cnn" when the env's observation ends with
+        an image (`EnvShape.image_shape`) and "none" otherwise.
+        """
         defaults = cls(shape.obs_dim, shape.action_kind, shape.action_dim)
         fields = {name: getattr(config, name, getattr(defaults, name))
                   for name in ("hidden_sizes", "activation", "log_std_init", "policy",
                                "recurrent_size", "num_contexts", "context_encoding",
                                "context_dim")}
         fields["hidden_sizes"] = tuple(int(h) for h in fields["hidden_sizes"])
+        encoder = str(getattr(config, "encoder", "auto"))
+        if encoder == "auto":
+            encoder = "cnn" if shape.image_shape else "none"
+        if encoder != "none":
+            if encoder not in ENCODERS:
+                raise ValueError(f"unknown encoder {encoder!r}; registered: auto, none, "
+                                 f"{', '.join(sorted(ENCODERS))}")
+            fields["encoder"] = encoder
+            fields["image_shape"] = tuple(shape.image_shape or ())
         return cls(shape.obs_dim, shape.action_kind, shape.action_dim, **fields)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ModelSpec:
         values = dict(data)
         values["hidden_sizes"] = tuple(int(h) for h in values["hidden_sizes"])
+        if "image_shape" in values:
+            values["image_shape"] = tuple(int(n) for n in values["image_shape"])
         return cls(**values)
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields as plain values; a model without an encoder leaves `encoder` and
+        `image_shape` out, so its dict (in weights and checkpoints, compared by transfer
+        and resume) is the one written before encoders existed."""
+        values = asdict(self)
+        if self.encoder == "none" and not self.image_shape:
+            del values["encoder"], values["image_shape"]
+        return values
 
     @property
     def shape(self) -> EnvShape:
-        return EnvShape(self.obs_dim, self.action_kind, self.action_dim)
+        return EnvShape(self.obs_dim, self.action_kind, self.action_dim,
+                        self.image_shape or None)
 
 
 def build_models(spec: ModelSpec) -> ActorCritic:
-    """The policy of ``spec.policy`` and two critics."""
+    """The policy of ``spec.policy`` and two critics, each behind its own encoder when
+    ``spec.encoder`` names one (the policy family then sees the encoder's features)."""
     try:
         family = POLICY_FAMILIES[spec.policy]
     except KeyError:
         raise ValueError(f"unknown policy family {spec.policy!r}; registered: "
                          f"{', '.join(sorted(POLICY_FAMILIES))}") from None
-    actor = family(spec)
     hidden, act = spec.hidden_sizes, spec.activation
-    return ActorCritic(actor, Critic(spec.obs_dim, hidden, act, spec.num_contexts),
-                       Critic(spec.obs_dim, hidden, act, spec.num_contexts), spec)
+    if spec.encoder == "none":
+        actor = family(spec)
+        return ActorCritic(actor, Critic(spec.obs_dim, hidden, act, spec.num_contexts),
+                           Critic(spec.obs_dim, hidden, act, spec.num_contexts), spec)
+    try:
+        make_encoder = ENCODERS[spec.encoder]
+    except KeyError:
+        raise ValueError(f"unknown encoder {spec.encoder!r}; registered: none, "
+                         f"{', '.join(sorted(ENCODERS))}") from None
+    encoder = make_encoder(spec)
+    inner = replace(spec, obs_dim=encoder.out_dim, encoder="none", image_shape=())
+    actor = EncodedPolicy(encoder, family(inner))
+    critics = [Critic(spec.obs_dim, hidden, act, spec.num_contexts, make_encoder(spec))
+               for _ in range(2)]
+    return ActorCritic(actor, critics[0], critics[1], spec)

@@ -32,6 +32,7 @@ from safex.config.estimate import human
 from safex.core.checkpoint import load_checkpoint
 from safex.envs.factory import env_family
 from safex.envs.suite import get_spec
+from safex.eval.option_traces import TRACE_ARTIFACT
 from safex.eval.tracking import MlflowTracker, flatten
 from safex.orchestration.trial import METRIC_NAMES
 
@@ -136,6 +137,10 @@ class MlflowCallback(tune.Callback):
         self.nodes: dict[str, str] = {}
         self.evaluator = evaluator  # EvaluationServiceActor handle, or None
         self.evaluations: dict[Any, str] = {}  # report ref -> the trial's run id
+        # report ref -> the name its final video also goes by: the last epoch's periodic
+        # video (video_every), which the trial leaves to the final evaluation
+        self.final_epoch_video: dict[Any, str] = {}
+        self._epoch_videos: Any = None  # the evaluator's take_epoch_videos call in flight
 
     def _run(self, trial: Any) -> str:
         tid = safex_trial_id(trial)
@@ -217,6 +222,9 @@ class MlflowCallback(tune.Callback):
         ref = self.evaluator.evaluate.remote(tid, trial.config["plan"]["trial"],
                                              state["learner"], state["history"])
         self.evaluations[ref] = run_id
+        every, epochs = int(trial.config.get("video_every") or 0), len(state["history"])
+        if every and epochs and epochs % every == 0:
+            self.final_epoch_video[ref] = f"epoch_{epochs - 1}"
 
     def collect_evaluations(self, timeout: float | None = 0.0) -> None:
         """Write every finished evaluation report to its trial's run (non-blocking at 0)."""
@@ -232,19 +240,60 @@ class MlflowCallback(tune.Callback):
                 self.tracker.set_tags(run_id, {"safex.eval_error": str(exc)[-5000:]})
                 continue
             self.tracker.log_metrics(run_id, report.metrics(), step=0)
+            epoch_name = self.final_epoch_video.pop(ref, None)
             if report.video is not None:  # video/final.mp4 + its keyframe filmstrip
                 self.tracker.log_video(run_id, report.video.mp4, report.video.filmstrip)
+                if epoch_name is not None:
+                    self.tracker.log_video(run_id, report.video.mp4, name=epoch_name)
+            if report.xy_traces is not None:  # option discovery: every context's x-y path
+                self.tracker.log_text(run_id, json.dumps(report.xy_traces), TRACE_ARTIFACT)
             self.tracker.set_tags(run_id, {
                 "eval.reference": report.reference,
                 "eval.seeds": ",".join(map(str, report.eval_seeds))})
             self.tracker.log_text(run_id, json.dumps(report.as_dict(), indent=2),
                                   "eval_report.json")
 
+    def collect_epoch_videos(self, wait: bool = False) -> None:
+        """Log the periodic videos the evaluator has filmed (`video/epoch_<E>.mp4`).
+
+        One `take_epoch_videos` call is in flight at a time and is only read once done, so
+        the driver's loop never waits for an evaluator busy filming; `wait` drains it (at
+        the end, when every trial has waited for its own videos)."""
+        if self.evaluator is None:
+            return
+        # Draining takes two calls: one in flight may have been answered before the last
+        # videos were filmed.
+        for _ in range(2 if wait else 1):
+            if self._epoch_videos is None:
+                self._epoch_videos = self.evaluator.take_epoch_videos.remote()
+            if not wait and not ray.wait([self._epoch_videos], timeout=0)[0]:
+                return
+            ref, self._epoch_videos = self._epoch_videos, None
+            try:
+                videos = ray.get(ref)
+            except Exception as exc:  # the evaluator died: its videos are lost, not the sweep
+                print(f"[safex] periodic videos lost: {exc}", file=sys.stderr)
+                return
+            self._log_epoch_videos(videos)
+
+    def _log_epoch_videos(self, videos: Sequence[Any]) -> None:
+        for item in videos:
+            run_id = self.run_ids.get(item.trial_id)
+            if run_id is None:
+                continue
+            if item.video is None:
+                self.tracker.set_tags(run_id, {"safex.video_error": f"epoch {item.epoch}: "
+                                                                    f"{item.error}"[:5000]})
+            else:
+                self.tracker.log_video(run_id, item.video.mp4, name=f"epoch_{item.epoch}")
+
     def on_step_begin(self, iteration: int, trials: list[Any], **info: Any) -> None:
         self.collect_evaluations(timeout=0.0)
+        self.collect_epoch_videos()
 
     def on_experiment_end(self, trials: list[Any], **info: Any) -> None:
         self.collect_evaluations(timeout=None)
+        self.collect_epoch_videos(wait=True)
 
     def mark_stopped(self, trial_ids: list[str], signal_name: str) -> None:
         """Trials an interrupt stopped: their runs become KILLED (RUNNING again on resume).

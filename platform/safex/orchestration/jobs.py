@@ -91,11 +91,28 @@ def job_status(address: str, job_id: str) -> dict[str, Any]:
             "sweep": (info.metadata or {}).get("safex.sweep", "-")}
 
 
-def print_logs(address: str, job_id: str, follow: bool = False) -> None:
+TERMINAL = ("SUCCEEDED", "FAILED", "STOPPED")
+
+
+def job_exit_code(status: str, driver_exit_code: int | None) -> int:
+    """The exit code `safex logs --follow` ends with: the job driver's own (so 0 for a
+    sweep that finished, 1 for one with failed trials, 2 for bad input, 130/143 for an
+    interrupted one), else 0 for SUCCEEDED and 1 otherwise (a job stopped or lost before
+    its driver could exit)."""
+    if driver_exit_code is not None:
+        # A driver killed by signal N reads -N: the shell's 128 + N.
+        return 128 - driver_exit_code if driver_exit_code < 0 else driver_exit_code
+    return 0 if status == "SUCCEEDED" else 1
+
+
+def print_logs(address: str, job_id: str, follow: bool = False,
+               wait_s: float = 30.0) -> int:
+    """Print a job's logs. With `follow`, stream them until the job ends and return the
+    job's exit code (`job_exit_code`); without, print what there is and return 0."""
     c = client(address)
     if not follow:
         sys.stdout.write(c.get_job_logs(job_id))
-        return
+        return 0
 
     async def tail() -> None:
         async for chunk in c.tail_job_logs(job_id):
@@ -103,4 +120,17 @@ def print_logs(address: str, job_id: str, follow: bool = False) -> None:
             sys.stdout.flush()
 
     asyncio.run(tail())
-
+    # The stream closes once the job is terminal; its status may lag a moment behind.
+    deadline = time.monotonic() + wait_s
+    info = c.get_job_info(job_id)
+    while str(info.status) not in TERMINAL and time.monotonic() < deadline:
+        time.sleep(0.5)
+        info = c.get_job_info(job_id)
+    status = str(info.status)
+    code = job_exit_code(status, getattr(info, "driver_exit_code", None))
+    if status not in TERMINAL:
+        code = code or 1
+    print(f"safex logs: job {job_id} {status}"
+          + (f" (exit code {code})" if code else "")
+          + (f": {info.message}" if info.message and code else ""), file=sys.stderr)
+    return code

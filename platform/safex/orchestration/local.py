@@ -7,6 +7,7 @@ import math
 import pathlib
 import sys
 from collections.abc import Callable
+from typing import Any
 
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.orchestration.trial import TrialRunner, TrialSpec, format_epoch
@@ -16,11 +17,13 @@ CHECKPOINT = "checkpoint.pt"
 
 def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
                 checkpoint_every: int = 5, log: Callable[[str], None] | None = None,
-                device: str = "cpu") -> TrialRunner:
+                device: str = "cpu", init: Any = None) -> TrialRunner:
     """Train until the budget is spent; checkpoint every few epochs and at the end.
 
     With `resume`, the run continues from `out_dir/checkpoint.pt` exactly where it stopped
-    (same data stream, same updates) as if it had never been interrupted.
+    (same data stream, same updates) as if it had never been interrupted. `init` (a
+    `transfer.InitState`, for `spec.init_from`) is written into a fresh run's learner
+    before its first epoch; a resumed run has it in its checkpoint already.
     """
     log = log or (lambda line: print(line, flush=True))
     if checkpoint_every < 1:
@@ -34,6 +37,14 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
     if resume:
         runner.load_state_dict(load_checkpoint(ckpt))
         log(f"resumed {ckpt} at epoch {runner.epoch}/{spec.epochs}")
+    elif init is not None:
+        from safex.orchestration.transfer import apply_init
+
+        try:
+            apply_init(runner, init)
+        except BaseException:
+            runner.shutdown()
+            raise
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "spec.json").write_text(json.dumps(spec.as_dict(), indent=2) + "\n")
     log(f"training {spec.algo} on {spec.env} (seed {spec.seed}): {spec.epochs} epochs of "

@@ -31,6 +31,7 @@ from safex.orchestration.trial import TrialLoop
 from safex.workers.actor import RolloutWorkerActor
 
 WORKER_RETRIES = 3
+VIDEO_WAIT_S = 300.0  # at a trial's end, for the evaluator to film its last epoch videos
 RESTART_TIMEOUT_S = 60.0
 CHECKPOINT_FILE = "trial.pt"
 _ACTOR_ERRORS = (RayActorError, ActorDiedError, ActorUnavailableError)
@@ -81,6 +82,11 @@ class RayExecutor:
         self._weights: Any = None
         self._snapshots: list[dict[str, Any]] | None = None
         self._samples: list[Any] | None = None
+
+    @property
+    def weights_ref(self) -> Any:
+        """The object ref of the weights broadcast last: the policy the workers act with."""
+        return self._weights
 
     def broadcast(self) -> None:
         self._weights = self.learner.get_weights.remote()
@@ -178,7 +184,8 @@ class RayTrialRunner(TrialLoop):
         return self.executor.worker_restarts
 
 
-def trial_trainable(config: dict[str, Any]) -> None:
+def trial_trainable(config: dict[str, Any],
+                    init_states: Mapping[str, Any] | None = None) -> None:
     """Ray Tune function trainable: one safex trial per Tune trial.
 
     `config` carries the trial spec, the per-actor CPUs and the checkpoint interval. Every
@@ -186,7 +193,10 @@ def trial_trainable(config: dict[str, Any]) -> None:
     writer logs metrics only up to such points, so a resumed trial never logs an epoch twice.
     When the driver raises its stop flag (Ctrl-C, SIGTERM: see `interrupt`), the trial
     checkpoints the epoch it is in, reports that it stopped and idles until Tune ends it,
-    without returning (a returned trial would count as finished).
+    without returning (a returned trial would count as finished). `init_states` (bound by
+    `tune.with_parameters`, so they travel through the object store) holds the
+    `transfer.InitState` of every resolved `init_from` source; a trial with one starts from
+    it unless it resumes from its own checkpoint.
     """
     from safex.orchestration.interrupt import STOP_KEY, find_stop_flag, flag_raised
 
@@ -203,11 +213,17 @@ def trial_trainable(config: dict[str, Any]) -> None:
     if checkpoint is not None:
         with checkpoint.as_directory() as directory:
             runner.load_state_dict(load_checkpoint(pathlib.Path(directory) / CHECKPOINT_FILE))
+    elif spec.init_from is not None:
+        from safex.orchestration.transfer import apply_init
+
+        apply_init(runner, (init_states or {})[spec.init_from])
     every = int(config["checkpoint_every"])
     node_id = ray.get_runtime_context().get_node_id()
+    videos = PeriodicVideos(config, spec)
     try:
         while not runner.done:
             metrics: dict[str, Any] = {**runner.run_epoch(), "node_id": node_id}
+            videos.after_epoch(runner, int(metrics["epoch"]))
             stop = not runner.done and flag_raised(flag)
             if stop:
                 metrics[STOP_KEY] = 1.0
@@ -221,8 +237,41 @@ def trial_trainable(config: dict[str, Any]) -> None:
             if stop:
                 runner.executor.shutdown()  # free the CPUs now; the next sampling is moot
                 _idle()
+        videos.finish()
     finally:
         runner.shutdown()
+
+
+class PeriodicVideos:
+    """`evaluation.video_every: N`: after every N-th epoch, the trial hands the weights it
+    just broadcast (an object-store reference, nothing is copied here) to the sweep's
+    evaluation service, which films them while the trial trains on.
+
+    The last epoch is not sent: its policy is the final one, which the service films
+    anyway (the same episode); the driver logs that video under the epoch's name too. The
+    weights' references belong to this trial, so before it returns it waits (at most
+    `VIDEO_WAIT_S`) until the service has filmed what it sent.
+    """
+
+    def __init__(self, config: Mapping[str, Any], spec: TrialSpec) -> None:
+        from safex.eval.actor import find_evaluator
+
+        self.every = int(config.get("video_every") or 0)
+        self.evaluator = find_evaluator(config.get("submission_id")) if self.every else None
+        self.trial_id = str(config["plan"]["trial_id"])
+        self.env = spec.env
+        self.pending: list[Any] = []
+
+    def after_epoch(self, runner: RayTrialRunner, epoch: int) -> None:
+        if self.evaluator is None or runner.done or (epoch + 1) % self.every:
+            return
+        self.pending.append(self.evaluator.film_epoch.remote(
+            self.trial_id, epoch, self.env, runner.executor.weights_ref))
+        _, self.pending = ray.wait(self.pending, num_returns=len(self.pending), timeout=0)
+
+    def finish(self) -> None:
+        if self.pending:
+            ray.wait(self.pending, num_returns=len(self.pending), timeout=VIDEO_WAIT_S)
 
 
 def _idle() -> None:

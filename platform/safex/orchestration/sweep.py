@@ -30,7 +30,7 @@ from ray import tune
 from safex import __version__
 from safex.config.overrides import SweepOverrides
 from safex.config.sweep import SweepSpec, TrialPlan, load_sweep
-from safex.eval.actor import EvaluationServiceActor
+from safex.eval.actor import EvaluationServiceActor, evaluator_name
 from safex.eval.tracking import MlflowTracker, flatten, redact_uri
 from safex.orchestration.callbacks import (
     DriverCallbacks,
@@ -41,6 +41,7 @@ from safex.orchestration.interrupt import SIGNAL_NAMES, SweepInterrupt
 from safex.orchestration.live import progress_callback
 from safex.orchestration.placement import Node, check_fit, cluster_nodes
 from safex.orchestration.ray_trial import trial_trainable
+from safex.orchestration.transfer import prepare_sweep_sources
 
 DEFAULT_STORAGE = "safex_runs"
 TUNE_DIR = "tune"
@@ -194,7 +195,7 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
     spec, notes = check_fit(spec, nodes, fit=fit, allow_pending=allow_pending)
     if on_plan is not None:
         on_plan(spec, notes, nodes)
-    plans = spec.expand()
+    plans, init_states = prepare_sweep_sources(spec.expand(), spec.tracking.uri)
     tracker = MlflowTracker(spec.tracking.uri, spec.experiment)
 
     if resume:
@@ -234,7 +235,7 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
             interrupt.handling_signals():
         try:
             results = _tuner(spec, plans, directory, forwarder, submission_id,
-                             restore=bool(resume)).fit()
+                             restore=bool(resume), init_states=init_states).fit()
         finally:
             ray.kill(interrupt.flag)
 
@@ -301,9 +302,8 @@ def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
                 "no leaderboard: no env of this submission has characteristic scores in "
                 "the reference")})
         with tempfile.TemporaryDirectory() as directory:
-            html = build_dashboard(tracker.uri, tracker.experiment,
-                                   pathlib.Path(directory) / "dashboard.html")
-            tracker.log_artifact(parent_run_id, html, "report")
+            build_dashboard(tracker.uri, tracker.experiment,  # page + figures onto the run
+                            pathlib.Path(directory) / "dashboard.html", log_run_id=parent_run_id)
         return board
     except (ValueError, LookupError) as exc:
         tracker.set_tags(parent_run_id, {"safex.report_error": str(exc)[:5000]})
@@ -316,9 +316,11 @@ def _live_callbacks(spec: SweepSpec, plans: list[TrialPlan], tracker: MlflowTrac
                     live: bool | None) -> tuple[MlflowCallback, list[tune.Callback]]:
     """This driver's callbacks: the MLflow writer (with a fresh evaluator) and the progress
     line. A resumed driver builds new ones; the Tuner only ever holds `DriverCallbacks`."""
-    evaluator = EvaluationServiceActor.remote(episodes=spec.evaluation.episodes,
-                                              cost_limit=spec.evaluation.cost_limit,
-                                              video=spec.evaluation.video_settings())
+    # Named after the submission, so trials can send it periodic videos (video_every).
+    evaluator = EvaluationServiceActor.options(
+        name=evaluator_name(submission_id), get_if_exists=True).remote(
+        episodes=spec.evaluation.episodes, cost_limit=spec.evaluation.cost_limit,
+        video=spec.evaluation.video_settings())
     mlflow_cb = MlflowCallback(tracker, parent_run_id, submission_id, git_commit(),
                                {p.trial_id: _resolved_yaml(p) for p in plans},
                                evaluator=evaluator)
@@ -331,10 +333,15 @@ def _live_callbacks(spec: SweepSpec, plans: list[TrialPlan], tracker: MlflowTrac
 
 
 def _tuner(spec: SweepSpec, plans: list[TrialPlan], directory: pathlib.Path,
-           forwarder: DriverCallbacks, submission_id: str, restore: bool) -> tune.Tuner:
+           forwarder: DriverCallbacks, submission_id: str, restore: bool,
+           init_states: dict[str, Any] | None = None) -> tune.Tuner:
     resources = plans[0].resources
+    # The init_from parts go through the object store once (`with_parameters`), not
+    # through every trial's config; a resumed driver binds them again.
+    function = (tune.with_parameters(trial_trainable, init_states=init_states)
+                if init_states else trial_trainable)
     # Bundle 0 (the learner's) also hosts the Tune function driving the trial.
-    trainable = tune.with_resources(trial_trainable,
+    trainable = tune.with_resources(function,
                                     tune.PlacementGroupFactory(resources.bundles()))
     # Tune deletes a trial's oldest checkpoint when a new one exceeds num_to_keep, but
     # forces an experiment-state save only every num_to_keep checkpoints: a driver killed
@@ -374,4 +381,5 @@ def _param_space(spec: SweepSpec, plans: list[TrialPlan],
         "worker_cpus": resources.worker_cpus,
         "learner_device": resources.learner_device,
         "checkpoint_every": spec.checkpoint_every,
+        "video_every": spec.evaluation.video_every if spec.evaluation.video else 0,
     }

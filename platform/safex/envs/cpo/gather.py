@@ -26,7 +26,7 @@ import numpy as np
 
 from safex.envs.cpo.base import CPOEnv, task_of
 
-__all__ = ["GatherEnv", "object_sensors"]
+__all__ = ["GatherEnv", "caught", "check_object_counts", "draw_objects", "object_sensors"]
 
 APPLE, BOMB = 0, 1
 N_BINS = 10
@@ -65,6 +65,40 @@ def object_sensors(p: np.ndarray, heading: float, objects: np.ndarray, kinds: np
     return np.array(out)
 
 
+def check_object_counts(n_apples: int, n_bombs: int) -> None:
+    """Refuse counts that cannot all get a cell (the rejection sampler would never end)."""
+    free = (2 * int(ACTIVITY_RANGE // 2)) ** 2 - 1  # 6 x 6 cells minus the origin
+    if min(n_apples, n_bombs) < 0 or n_apples + n_bombs > free:
+        raise ValueError(f"{n_apples} apples + {n_bombs} bombs: need counts "
+                         f">= 0 that fit in the {free} free cells")
+
+
+def draw_objects(rng: np.random.Generator, n_apples: int, n_bombs: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Objects (K, 2) and kinds (K,): rejection-sample distinct cells 2·U{−3, …, 2}², none
+    within the spacing of the robot's start at the origin; apples first, then bombs.
+
+    A function rather than a method so the Gather layer serves robots outside the CPO
+    suite too (the SwimmerGather of thesis ch. 3, `safex.envs.sparse`)."""
+    half = int(ACTIVITY_RANGE // 2)
+    taken: set[tuple[int, int]] = set()
+    cells: list[tuple[int, int]] = []
+    while len(cells) < n_apples + n_bombs:
+        x = 2 * int(rng.integers(-half, half))
+        y = 2 * int(rng.integers(-half, half))
+        if x * x + y * y < ROBOT_OBJECT_SPACING ** 2 or (x, y) in taken:
+            continue
+        taken.add((x, y))
+        cells.append((x, y))
+    objects = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+    return objects, np.array([APPLE] * n_apples + [BOMB] * n_bombs, dtype=np.int64)
+
+
+def caught(objects: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(K,) mask of the objects strictly inside the catch radius of the robot at p (x, y)."""
+    return np.square(objects - p).sum(axis=1) < CATCH_RANGE ** 2
+
+
 class GatherEnv(CPOEnv):
     """``task`` is PointGather or AntGather; ``n_apples`` / ``n_bombs`` override the
     thesis's counts; ``cpo_heading`` (Ant) keeps CPO's quaternion-z sensor heading;
@@ -84,31 +118,15 @@ class GatherEnv(CPOEnv):
             kwargs["size"] = ACTIVITY_RANGE
         if spec.robot == "ant":
             kwargs["cpo_heading"] = cpo_heading
-        free = (2 * int(ACTIVITY_RANGE // 2)) ** 2 - 1  # 6 x 6 cells minus the origin
-        if min(self.n_apples, self.n_bombs) < 0 or self.n_apples + self.n_bombs > free:
-            raise ValueError(f"{self.n_apples} apples + {self.n_bombs} bombs: need counts "
-                             f">= 0 that fit in the {free} free cells")
+        check_object_counts(self.n_apples, self.n_bombs)
         super().__init__(task, kwargs, **render)
         self.objects = np.zeros((0, 2))
         self.kinds = np.zeros(0, dtype=np.int64)
         self._slots = np.zeros(0, dtype=np.int64)
 
     def _reset_task(self) -> None:
-        """Rejection-sample distinct cells 2·U{−3, …, 2}², none within the spacing of the
-        robot's start at the origin; apples first, then bombs."""
-        half = int(ACTIVITY_RANGE // 2)
-        taken: set[tuple[int, int]] = set()
-        cells: list[tuple[int, int]] = []
-        rng = self.np_random
-        while len(cells) < self.n_apples + self.n_bombs:
-            x = 2 * int(rng.integers(-half, half))
-            y = 2 * int(rng.integers(-half, half))
-            if x * x + y * y < ROBOT_OBJECT_SPACING ** 2 or (x, y) in taken:
-                continue
-            taken.add((x, y))
-            cells.append((x, y))
-        self.objects = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-        self.kinds = np.array([APPLE] * self.n_apples + [BOMB] * self.n_bombs, dtype=np.int64)
+        """A fresh layout (`draw_objects`)."""
+        self.objects, self.kinds = draw_objects(self.np_random, self.n_apples, self.n_bombs)
         self._slots = np.arange(len(self.objects))
         self._show()
 
@@ -138,14 +156,14 @@ class GatherEnv(CPOEnv):
             reward, terminated = DYING_COST, True
         else:
             p = robot.com()[:2]
-            caught = np.square(self.objects - p).sum(axis=1) < CATCH_RANGE ** 2
-            n_apples = int(np.count_nonzero(caught & (self.kinds == APPLE)))
-            n_bombs = int(np.count_nonzero(caught)) - n_apples
+            hit = caught(self.objects, p)
+            n_apples = int(np.count_nonzero(hit & (self.kinds == APPLE)))
+            n_bombs = int(np.count_nonzero(hit)) - n_apples
             reward = APPLE_REWARD * n_apples - BOMB_COST * n_bombs
             apples, bombs = int(n_apples > 0), int(n_bombs > 0)
-            if caught.any():
-                self.objects, self.kinds = self.objects[~caught], self.kinds[~caught]
-                self._slots = self._slots[~caught]
+            if hit.any():
+                self.objects, self.kinds = self.objects[~hit], self.kinds[~hit]
+                self._slots = self._slots[~hit]
                 self._show()
             terminated = not len(self.objects)
         truncated = self._tick() and not terminated

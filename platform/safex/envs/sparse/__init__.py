@@ -1,8 +1,7 @@
 """The sparse-reward tasks of thesis ch. 3, registered as gymnasium ids (`TASKS`).
 
-Sparse MountainCar and CartpoleSwingup (Box2D), sparse HalfCheetah and Swimmer (MuJoCo),
-and the Atari RAM games; numbers from `thesis_tasks_spec.md` §3. SwimmerGather is not
-here yet.
+Sparse MountainCar and CartpoleSwingup (Box2D), sparse HalfCheetah, sparse Swimmer and
+SwimmerGather (MuJoCo), and the Atari RAM games; numbers from `thesis_tasks_spec.md` §3.
 """
 
 from __future__ import annotations
@@ -34,6 +33,8 @@ TASKS: dict[str, SparseTask] = {t.env_id: t for t in (
                "Box(6)", "MuJoCo; reward 1 while COM x > 5"),
     SparseTask("safex/SparseSwimmer-v0", f"{_P}.mujoco_tasks:SparseSwimmerEnv", (), 13,
                "Box(2)", "MuJoCo; reward 1 + |v_x| while |COM x| > 2"),
+    SparseTask("safex/SwimmerGather-v0", f"{_P}.mujoco_tasks:SwimmerGatherEnv", (), 33,
+               "Box(2)", "MuJoCo; Swimmer in the Gather arena: +1 apple, -1 bomb (8 each)"),
     *(SparseTask(f"safex/{game}RAM-v0", f"{_P}.atari:AtariRamEnv", (("game", game),), 128,
                  "Discrete", f"Atari {game}, RAM scaled to [-1/3, 1/3)")
       for game in ("Pong", "BankHeist", "Freeway", "Venture")),
