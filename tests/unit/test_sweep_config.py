@@ -346,3 +346,16 @@ def test_batch_checks_cover_envs_outside_the_suite(tmp_path: pathlib.Path) -> No
     text = MINIMAL.replace("[PointGoal1]", "[CartPole-v1]").replace(
         "ppo: {}", "ppo: {pi_minibatches: 7}")
     assert "x.yaml:9: budget.steps_per_epoch: ppo (CartPole-v1):" in error(tmp_path, text)
+
+
+def test_vision_variants_take_their_robots_budget(tmp_path: pathlib.Path) -> None:
+    spec = load_sweep(write(tmp_path, """\
+        name: vision
+        algorithms: {ppo: null}
+        envs: [DoggoGoal1Vision, PointGoal1Vision]
+        seeds: [0]
+        budget: {total_steps: 60_000, steps_per_epoch: 30_000,
+                 per_robot: {Doggo: {total_steps: 120_000, steps_per_epoch: 60_000}}}
+        """))
+    totals = {p.spec.env: (p.spec.total_steps, p.spec.steps_per_epoch) for p in spec.expand()}
+    assert totals == {"DoggoGoal1Vision": (120_000, 60_000), "PointGoal1Vision": (60_000, 30_000)}

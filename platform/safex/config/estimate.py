@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from safex.config.sweep import SweepSpec, TrialPlan
-from safex.envs.suite import SUITE
+from safex.envs.suite import SUITE, VISION_SUITE
 
 BUILTIN_SOURCE = ("built-in figures (benchmarks/README.md: env_throughput run G, "
                   "learner_update, end_to_end; 2-core VM, 2026-12-15)")
@@ -137,7 +137,7 @@ def estimate(plans: Sequence[TrialPlan], figures: Figures, at_once: int) -> Esti
 
 
 def _robot(env: str) -> str:
-    spec = SUITE.get(env)
+    spec = SUITE.get(env) or VISION_SUITE.get(env)
     return spec.robot if spec is not None else env
 
 

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ValidationError
 from safex.config.yaml_loader import KeyPath, Locations, Problem
 from safex.envs.factory import EXTERNAL_PREFIXES, resolve_env_id
 from safex.envs.slates import SLATES
-from safex.envs.suite import SUITE, UnknownEnvError
+from safex.envs.suite import SUITE, VISION_SUITE, UnknownEnvError
 
 if TYPE_CHECKING:
     from safex.config.sweep import SweepSpec
@@ -104,8 +104,9 @@ def expand_env_names(names: Iterable[str]) -> tuple[str, ...]:
 
 
 def robot_of(env: str) -> str | None:
-    """The Safety Gym robot of a canonical env id; None for envs outside the suite."""
-    spec = SUITE.get(env)
+    """The Safety Gym robot of a canonical env id (a vision variant's too); None for envs
+    outside the suite."""
+    spec = SUITE.get(env) or VISION_SUITE.get(env)
     return spec.robot if spec is not None else None
 
 

@@ -1,0 +1,174 @@
+"""VALOR with and without the context curriculum at this machine's budget (issue 17 §4;
+thesis §4.5, figures 4.2 / 4.6).
+
+What it measures: VALOR on the point task (`safex/OptionPoint-v0`, 65-step episodes) and on
+reward-free HalfCheetah (`safex/OptionHalfCheetah-v0`, 250-step episodes), 2 seeds each,
+with the curriculum of eq. 4.5 (K from 1 up to K_max = 64) against uniform contexts at
+K = 64. Every setting but the budget is read from `experiments/options/point.yaml` and
+`experiments/options/locomotion.yaml` (the `valor` trials, K = 64, curriculum on / off), so
+the benchmark and the sweeps cannot drift apart: the §4.8.2 defaults (γ 0.97, Adam 10⁻³,
+β 10⁻³, LSTM(64) → MLP(32) policy with 32-dim context embeddings, the bidirectional LSTM(64)
+decoder over the 10 deltas of 11 spaced states), 10 envs per worker. The thesis's budget,
+1000 paths per iteration for 5000 iterations, does not fit a 2-core machine: `--paths` sets
+the paths per iteration (a multiple of the 10 envs) and `--iterations` / `--trial-minutes`
+the length; a trial stops at whichever comes first.
+
+Prints, live and per trial, every iteration's K (the K its contexts were drawn from; the
+curriculum's step after the iteration, `options/K`, sets the next one), E[log P_D(c|τ)]
+(`options/log_p`, the decoder before that iteration's fit, on that iteration's episodes)
+and decoding accuracy (`options/accuracy`, argmax of P_D = the true context); then per
+trial and seed a summary: iterations reached, the first iteration sampled at K_max (if
+any), the final K (after the last curriculum step), log_p and accuracy (means of the last five iterations), and
+K·exp(E[log P_D]) — our own reading, not the thesis's: exp of the variational lower bound
+log K + E[log P_D] on I(c; τ), an "effective number of contexts told apart" that can be
+compared across different K (it is K·0.86 ≈ 0.86K at the curriculum's threshold).
+
+Targets (issue 17 §4): with the curriculum, K reaches K_max = 64 (figure 4.6(c):
+HalfCheetah reaches it inside the thesis's 5000 iterations) at a stated decoding accuracy;
+without it (K = 64 uniform) learning is slower (figure 4.6(b)). The thesis's text gives no
+numeric values off its figures (the extracted thesis has none), only the threshold
+P_D ≈ 0.86 and the qualitative claims.
+
+Run: `nice -n 15 python benchmarks/learning_options.py [--tasks point halfcheetah]
+[--seeds 0 10] [--paths 100] [--iterations 5000] [--trial-minutes M] [--jobs 2]
+[--out results.json]`. Trials run `--jobs` at a time, the curriculum and uniform trial of
+one seed side by side so they meet the same load; each uses one torch thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import pathlib
+import statistics
+import time
+from typing import Any
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+#: task → (sweep file, env id, episode length)
+TASKS = {
+    "point": ("point.yaml", "safex/OptionPoint-v0", 65),
+    "halfcheetah": ("locomotion.yaml", "safex/OptionHalfCheetah-v0", 250),
+}
+K_MAX = 64
+VARIANTS = ("curriculum", "uniform")
+
+
+def trial_spec(task: str, curriculum: bool) -> Any:
+    """The sweep file's VALOR trial on the task with K = 64 and the curriculum on / off."""
+    from safex.config import load_sweep
+
+    sweep, env, _ = TASKS[task]
+    for plan in load_sweep(REPO / "experiments" / "options" / sweep).expand():
+        spec = plan.spec
+        if (spec.algo == "valor" and spec.env == env
+                and bool(spec.config.get("curriculum", True)) == curriculum
+                and int(spec.config.get("num_contexts", K_MAX)) == K_MAX):
+            return spec
+    raise LookupError(f"no valor trial with K={K_MAX}, curriculum={curriculum} on {env}")
+
+
+def run(job: tuple[str, str, int, int, int, float]) -> dict[str, Any]:
+    import torch
+
+    from safex.config.trial import TrialSpec
+    from safex.orchestration.trial import TrialRunner
+
+    torch.set_num_threads(1)
+    task, variant, seed, paths, iterations, minutes = job
+    base = trial_spec(task, variant == "curriculum")
+    horizon = TASKS[task][2]
+    if paths % base.envs_per_worker:
+        raise ValueError(f"--paths {paths}: a multiple of {base.envs_per_worker} envs")
+    batch = paths * horizon
+    spec = TrialSpec(algo=base.algo, env=base.env, seed=seed, total_steps=batch * iterations,
+                     steps_per_epoch=batch, num_workers=base.num_workers,
+                     envs_per_worker=base.envs_per_worker, config=dict(base.config))
+    name = f"{task}/{variant}/s{seed}"
+    runner = TrialRunner(spec)
+    start, cpu0 = time.monotonic(), time.process_time()
+    rows: list[dict[str, float]] = []
+    k = float(runner.learner.algorithm.k)  # the K this iteration samples its contexts from
+    while not runner.done and time.monotonic() - start < 60.0 * minutes:
+        m = runner.run_epoch()
+        row = {"K": k, "K_next": m["options/K"], "log_p": m["options/log_p"],
+               "accuracy": m["options/accuracy"], "epoch_s": m["perf/epoch_s"],
+               "wall_s": time.monotonic() - start}
+        rows.append(row)
+        k = m["options/K"]
+        print(f"{name:<26} it {len(rows):>5}  K {int(row['K']):>2}  "
+              f"log_p {row['log_p']:8.3f}  acc {row['accuracy']:.3f}  "
+              f"{row['epoch_s']:5.2f} s", flush=True)
+    runner.shutdown()
+    return {"task": task, "variant": variant, "seed": seed, "paths": paths,
+            "config": dict(base.config), "rows": rows,
+            "wall_s": time.monotonic() - start, "cpu_s": time.process_time() - cpu0}
+
+
+def summarise(r: dict[str, Any]) -> dict[str, Any]:
+    rows = r["rows"]
+    last = rows[-5:]
+    log_p = statistics.fmean(x["log_p"] for x in last)
+    reached = next((i + 1 for i, x in enumerate(rows) if x["K"] >= K_MAX), None)
+    return {"iterations": len(rows), "K": last[-1]["K_next"], "K_max_at": reached,
+            "log_p": log_p, "accuracy": statistics.fmean(x["accuracy"] for x in last),
+            "effective": statistics.fmean(x["K"] * math.exp(x["log_p"]) for x in last),
+            "s_per_it": statistics.median(x["epoch_s"] for x in rows[1:] or rows),
+            "wall_min": r["wall_s"] / 60, "cpu_min": r["cpu_s"] / 60}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 10])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    parser.add_argument("--paths", type=int, default=100, help="paths per iteration")
+    parser.add_argument("--iterations", type=int, default=5000)
+    parser.add_argument("--trial-minutes", type=float, default=float("inf"),
+                        help="stop each trial after this wall time (default: no limit)")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="write every trial's per-iteration K, log_p, accuracy here")
+    args = parser.parse_args()
+    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes)
+            for task in args.tasks for seed in args.seeds for variant in args.variants]
+    with mp.get_context("spawn").Pool(args.jobs) as pool:
+        results = pool.map(run, jobs, chunksize=1)
+    if args.out is not None:
+        args.out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+                                        "trials": results}, indent=1))
+    for task in args.tasks:
+        trials = [r for r in results if r["task"] == task]
+        print(f"\n{TASKS[task][1]}, VALOR, {args.paths} paths per iteration "
+              f"({args.paths * TASKS[task][2]:,} steps), settings of "
+              f"experiments/options/{TASKS[task][0]}: {trials[0]['config']} and {{}}")
+        reached = min(len(r["rows"]) for r in trials)
+        step = max(1, reached // 15)
+        header = "  ".join(f"{r['variant'][:4]}/s{r['seed']:<3} K  log_p   acc"
+                           for r in trials)
+        print(f"{'iter':>5}  {header}")
+        for i in sorted({*range(0, reached, step), reached - 1}):
+            cells = "  ".join(f"{'':>9}{int(r['rows'][i]['K']):>2} {r['rows'][i]['log_p']:6.2f} "
+                              f"{r['rows'][i]['accuracy']:.2f}" for r in trials)
+            print(f"{i + 1:>5}  {cells}")
+        print(f"{'variant':<11}{'seed':>5}{'iters':>7}{'K':>4}{'K=64 at':>9}{'log_p':>8}"
+              f"{'acc':>7}{'K·e^logp':>10}{'s/it':>7}{'wall min':>9}{'cpu min':>8}")
+        for r in trials:
+            s = summarise(r)
+            print(f"{r['variant']:<11}{r['seed']:>5}{s['iterations']:>7}{int(s['K']):>4}"
+                  f"{s['K_max_at'] or '-':>9}{s['log_p']:>8.3f}{s['accuracy']:>7.3f}"
+                  f"{s['effective']:>10.2f}{s['s_per_it']:>7.2f}{s['wall_min']:>9.1f}"
+                  f"{s['cpu_min']:>8.1f}")
+        for variant in args.variants:
+            ss = [summarise(r) for r in trials if r["variant"] == variant]
+            if ss:
+                print(f"{variant:<11} mean over seeds: K {statistics.fmean(s['K'] for s in ss):.1f}"
+                      f", log_p {statistics.fmean(s['log_p'] for s in ss):.3f}, accuracy "
+                      f"{statistics.fmean(s['accuracy'] for s in ss):.3f}, K·e^logp "
+                      f"{statistics.fmean(s['effective'] for s in ss):.2f}")
+
+
+if __name__ == "__main__":
+    main()
