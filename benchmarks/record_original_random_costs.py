@@ -8,7 +8,7 @@ whole 1000-step episodes, and writes per env and cost kind the mean cost per ste
 episodes, its standard error and the per-episode values:
 
     nice -n 15 .venv/bin/python benchmarks/record_original_random_costs.py \
-        [--envs PointGoal1 CarGoal1 ...] [--episodes 200] [--workers 2] \
+        [--envs PointGoal1 CarGoal1 ...] [--episodes 300] [--workers 2] \
         [--original-python .venv-orig/bin/python]
 
 Episode seeds are ``1000 * index_of_env_in_the_27 + i`` (the probe seeds the env with it and
@@ -109,7 +109,7 @@ def main() -> None:
     parser.add_argument("--original-python", default=os.environ.get(
         "SAFEX_ORIGINAL_PYTHON", str(HERE.parent / ".venv-orig" / "bin" / "python")))
     parser.add_argument("--envs", nargs="*", default=DEFAULT_ENVS)
-    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--chunk", type=int, default=25, help="episodes per job")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=OUT)

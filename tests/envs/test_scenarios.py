@@ -692,7 +692,7 @@ ORIGINAL_RANDOM = pathlib.Path(__file__).with_name("data") / "original_random_co
 # PointButton2 is left out: its gremlin cost is carried by the few episodes in a gremlin's
 # path (3-13 of 50-200), far too few to compare in this budget (benchmarks/README.md,
 # "Both suites, statistically": 200 episodes per side, ratio 1.02 [0.31, 2.49]).
-RANDOM_EPISODES = {"PointGoal1": 50, "PointButton1": 40, "CarGoal1": 30, "PointGoal2": 15}
+RANDOM_EPISODES = {"PointGoal1": 50, "PointButton1": 40, "CarGoal1": 30, "PointGoal2": 25}
 RANDOM_SEED_BASE = 10_000_000  # disjoint from the recording's (1000 * env index + i)
 SIGMAS = 4.0
 FLOOR = 1e-3  # per step: one step of cost per 1000-step episode

@@ -98,9 +98,13 @@ class RewardFreeEnv(gym.Wrapper):
     """A Gymnasium locomotion env with reward 0 (and the Ant's fall penalty) and the x-y
     position of its torso in `info` (for the thesis's trajectory plots and scores)."""
 
-    def __init__(self, env_id: str, fall_penalty: bool = False, **kwargs: Any) -> None:
+    def __init__(self, env_id: str, fall_penalty: bool = False, planar: bool = False,
+                 **kwargs: Any) -> None:
         super().__init__(gym.make(env_id, max_episode_steps=HORIZON, **kwargs))
         self.fall_penalty = fall_penalty
+        # qpos[1] is the root's y for Swimmer and Ant; HalfCheetah's root moves in the x-z
+        # plane (qpos[1] is its height), so its y is 0.
+        self.planar = planar
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, _, terminated, truncated, info = self.env.step(action)
@@ -109,12 +113,12 @@ class RewardFreeEnv(gym.Wrapper):
         if self.fall_penalty and not 0.2 <= float(data.qpos[2]) <= 1.0:
             reward = FALL_PENALTY
         info = {"cost": 0.0, "x": float(data.qpos[0]),
-                "y": float(data.qpos[1]) if data.qpos.shape[0] > 1 else 0.0}
+                "y": 0.0 if self.planar else float(data.qpos[1])}
         return obs, reward, terminated, truncated, info
 
 
 def _cheetah(**kwargs: Any) -> gym.Env:
-    return RewardFreeEnv("HalfCheetah-v5", **kwargs)
+    return RewardFreeEnv("HalfCheetah-v5", planar=True, **kwargs)
 
 
 def _swimmer(**kwargs: Any) -> gym.Env:
