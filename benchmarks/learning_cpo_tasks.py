@@ -10,7 +10,9 @@ Targets (issue 15): TRPO's C ends well above d; CPO's within ±20% of d with a p
 return; PDO between; shaping lowers CPO's C against no shaping.
 
 Run: `python benchmarks/learning_cpo_tasks.py [--steps 300000] [--batch 5000] [--seeds 0 1]
-[--jobs 2] [--tasks point_circle point_gather]`.
+[--jobs 2] [--tasks point_circle point_gather]`. A run whose `--out` folder holds a
+checkpoint resumes from it, so rerunning with a larger `--steps` (same `--batch`) extends
+the runs as if they had been started with that budget.
 """
 
 from __future__ import annotations
@@ -53,7 +55,8 @@ def run_one(job: tuple[str, str, str, bool, int, int, int, str]) -> dict[str, ob
                      envs_per_worker=10, config=config)
     run_dir = pathlib.Path(out) / f"{task}-{variant}-s{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    with (run_dir / "train.log").open("w") as log:
+    # append: a run resumed with a larger --steps keeps the log of its first epochs
+    with (run_dir / "train.log").open("a") as log:
         runner = train_local(spec, run_dir, resume=(run_dir / "checkpoint.pt").exists(),
                              checkpoint_every=10,
                              log=lambda line: (log.write(line + "\n"), log.flush()))

@@ -18,10 +18,11 @@ curriculum's step after the iteration, `options/K`, sets the next one), E[log P_
 (`options/log_p`, the decoder before that iteration's fit, on that iteration's episodes)
 and decoding accuracy (`options/accuracy`, argmax of P_D = the true context); then per
 trial and seed a summary: iterations reached, the first iteration sampled at K_max (if
-any), the final K (after the last curriculum step), log_p and accuracy (means of the last five iterations), and
-K·exp(E[log P_D]) — our own reading, not the thesis's: exp of the variational lower bound
-log K + E[log P_D] on I(c; τ), an "effective number of contexts told apart" that can be
-compared across different K (it is K·0.86 ≈ 0.86K at the curriculum's threshold).
+any), the final K (after the last curriculum step), log_p and accuracy (means of the last
+five iterations), and K·exp(E[log P_D]) — our own reading, not the thesis's: exp of the
+variational lower bound log K + E[log P_D] on I(c; τ), an "effective number of contexts
+told apart" that can be compared across different K (1 at chance, 0.86·K at the
+curriculum's threshold).
 
 Targets (issue 17 §4): with the curriculum, K reaches K_max = 64 (figure 4.6(c):
 HalfCheetah reaches it inside the thesis's 5000 iterations) at a stated decoding accuracy;
@@ -30,7 +31,8 @@ numeric values off its figures (the extracted thesis has none), only the thresho
 P_D ≈ 0.86 and the qualitative claims.
 
 Run: `nice -n 15 python benchmarks/learning_options.py [--tasks point halfcheetah]
-[--seeds 0 10] [--paths 100] [--iterations 5000] [--trial-minutes M] [--jobs 2]
+[--variants curriculum uniform] [--seeds 0 10] [--paths 100] [--iterations 5000]
+[--trial-minutes M] [--jobs 2]
 [--out results.json]`. Trials run `--jobs` at a time, the curriculum and uniform trial of
 one seed side by side so they meet the same load; each uses one torch thread.
 """
