@@ -148,12 +148,14 @@ def _ray_start(tmp_path: pathlib.Path, env: dict[str, str], *args: str) -> subpr
                             stderr=subprocess.DEVNULL)
 
 
-def _stop(process: subprocess.Popen) -> None:
+def _stop(process: subprocess.Popen, timeout: float = 30) -> None:
+    """End a process group started with start_new_session: SIGTERM, SIGKILL after
+    `timeout` seconds."""
     if process.poll() is not None:
         return
     os.killpg(process.pid, signal.SIGTERM)
     try:
-        process.wait(timeout=30)
+        process.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()

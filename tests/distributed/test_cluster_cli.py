@@ -31,7 +31,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from test_cluster import _free_port, _safex
+from test_cluster import _free_port, _safex, _stop
 
 from safex.eval.leaderboard import run_table
 from safex.eval.references import default_reference
@@ -133,22 +133,9 @@ def head() -> Iterator[Head]:
         yield cluster
     finally:
         # Never `ray stop`: it stops every Ray instance of the machine, other users' too.
-        _stop_head(cluster.process)
+        _stop(cluster.process, timeout=10)  # `ray start --block` rarely ends on SIGTERM
         shutil.rmtree(root, ignore_errors=True)
         shutil.rmtree(ray_tmp, ignore_errors=True)
-
-
-def _stop_head(process: subprocess.Popen[bytes]) -> None:
-    """End the `ray start --block` process group (GCS, raylet, dashboard, workers): it
-    rarely exits on SIGTERM within 30 s, so SIGKILL after 10."""
-    if process.poll() is not None:
-        return
-    os.killpg(process.pid, signal.SIGTERM)
-    try:
-        process.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
 
 
 def _interrupted_submission(head: Head, address: str) -> str:
