@@ -82,22 +82,26 @@ def main() -> None:
                          envs_per_worker=args.envs_per_worker,
                          config={"policy_threads": threads})
 
-    # (name, executor, overlap, policy_threads); sequential = the loop before issue 10.
-    setups = [(where, overlap, threads)
+    # (where, overlap, policy_threads, sampler); sequential = the loop before issue 10.
+    setups = [(where, overlap, threads, "thread")
               for where in ("in-process", "Ray 1 worker")
               if ("ray" if where.startswith("Ray") else where) in args.only
               for overlap, threads in ((False, 1), (True, 1), (True, 2))]
+    if "in-process" in args.only:  # `safex train`'s default: workers in a child process
+        setups += [("in-process", True, threads, "process") for threads in (1, 2)]
     rows: list[tuple[str, tuple[float, dict[str, float]]]] = []
     sample = sampling_only(spec(1), args.epochs)
-    if any(where != "in-process" for where, _, _ in setups) or "ray2" in args.only:
+    if any(where != "in-process" for where, *_ in setups) or "ray2" in args.only:
         init_local_ray()
-    for where, overlap, threads in setups:
+    for where, overlap, threads, sampler in setups:
         name = (f"{where}, {'overlapped' if overlap else 'sequential'}"
+                + (", process sampler" if sampler == "process" else "")
                 + (f", policy_threads {threads}" if threads > 1 else ""))
 
-        def make(where: str = where, overlap: bool = overlap, threads: int = threads) -> Any:
+        def make(where: str = where, overlap: bool = overlap, threads: int = threads,
+                 sampler: str = sampler) -> Any:
             if where == "in-process":
-                return TrialRunner(spec(1, threads), overlap=overlap)
+                return TrialRunner(spec(1, threads), overlap=overlap, sampler=sampler)
             return RayTrialRunner(spec(1, threads), 1.0, 1.0, overlap=overlap)
 
         rows.append((name, measure(make, args.epochs)))
@@ -110,10 +114,10 @@ def main() -> None:
           f"{args.envs_per_worker} envs per worker")
     print(f"sampling only (1 worker): {sample:.0f} steps/s, "
           f"{args.steps_per_epoch / sample:.2f} s per epoch")
-    print(f"{'setup':<48}{'steps/s':>9}{'/ sampling':>11}{'sample s':>10}{'update s':>10}"
+    print(f"{'setup':<64}{'steps/s':>9}{'/ sampling':>11}{'sample s':>10}{'update s':>10}"
           f"{'fit s':>8}{'epoch s':>9}")
     for name, (rate, parts) in rows:
-        print(f"{name:<48}{rate:>9.0f}{rate / sample:>11.2f}"
+        print(f"{name:<64}{rate:>9.0f}{rate / sample:>11.2f}"
               + "".join(f"{parts[key]:>{w}.2f}" for key, w in zip(PARTS, (10, 10, 8, 9),
                                                                    strict=True)))
     local = {name: rate for name, (rate, _) in rows}

@@ -110,7 +110,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     out = pathlib.Path(args.out or f"runs/{spec.algo}-{env_dir}-s{spec.seed}")
     try:
         train_local(spec, out, resume=args.resume, checkpoint_every=args.checkpoint_every,
-                    device=args.device, init=init)
+                    device=args.device, init=init, sampler=args.sampler)
     except NonFiniteLossError as exc:
         stats = ", ".join(f"{k}={v:.4g}" for k, v in sorted(exc.stats.items()))
         print(f"safex train: stopped: {exc}\n  update stats of that epoch: {stats}\n"
@@ -350,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="run directory (default runs/ALGO-ENV-sSEED)")
     p.add_argument("--checkpoint-every", type=int, default=5, help="epochs between checkpoints")
     p.add_argument("--device", default="cpu", help="learner device: cpu (default) or cuda[:N]")
+    p.add_argument("--sampler", default="process", choices=("process", "thread"),
+                   help="where the envs step while the critics fit: a child process (default; "
+                        "a core of its own) or a thread of this process; same data either way")
     p.add_argument("--resume", action="store_true",
                    help="continue from the run directory's checkpoint")
     p.add_argument("--init-from", metavar="RUN",

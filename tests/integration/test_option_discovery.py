@@ -89,6 +89,34 @@ def test_diayn_rewards_each_state_with_its_decoder_log_likelihood() -> None:
     np.testing.assert_allclose(rewards[0][e.start:e.stop, e.column], want, rtol=1e-6)
 
 
+@pytest.mark.parametrize("algo", ["valor", "diayn"])
+def test_the_decoder_chooses_among_the_contexts_in_use(algo: str) -> None:
+    # Curriculum at K = 2 of K_max = 4: P_D(c|τ) is a 2-way softmax of the first two
+    # outputs; the two outputs no context drew yet take no probability mass.
+    _, learner, chunk = _sample(algo, k_init=2)
+    rewards = [chunk.rewards.astype(np.float64)]
+    stats = learner.algorithm.transform([chunk], rewards, [chunk.costs.astype(np.float64)])
+    episodes = complete_episodes(chunk)
+    assert {e.context for e in episodes} <= {0, 1}
+    with torch.no_grad():
+        if algo == "valor":
+            x = torch.as_tensor(np.stack([valor_deltas(e.states) for e in episodes]),
+                                dtype=torch.float32)
+            full = learner.algorithm.decoder(x)
+            contexts = [e.context for e in episodes]
+            two_way = torch.log_softmax(full[:, :2], -1)[torch.arange(len(episodes)), contexts]
+            four_way = torch.log_softmax(full, -1)[torch.arange(len(episodes)), contexts]
+            assert stats["options/log_p"] == pytest.approx(float(two_way.mean()), rel=1e-5)
+            assert float(two_way.mean()) > float(four_way.mean())
+        else:
+            e = episodes[0]
+            full = learner.algorithm.decoder(torch.as_tensor(e.states, dtype=torch.float32))
+            per_state = torch.log_softmax(full[:, :2], -1)[:, e.context].numpy()
+            want = per_state[:-1].astype(np.float64)
+            want[-1] += per_state[-1]
+            np.testing.assert_allclose(rewards[0][e.start:e.stop, e.column], want, rtol=1e-6)
+
+
 def test_unfinished_episodes_are_refused_with_a_clear_error() -> None:
     worker = RolloutWorker(POINT, num_envs=2, seed=0)
     learner = Learner("valor", worker.shape, seed=0, config=TINY)

@@ -17,13 +17,15 @@ CHECKPOINT = "checkpoint.pt"
 
 def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
                 checkpoint_every: int = 5, log: Callable[[str], None] | None = None,
-                device: str = "cpu", init: Any = None) -> TrialRunner:
+                device: str = "cpu", init: Any = None,
+                sampler: str = "process") -> TrialRunner:
     """Train until the budget is spent; checkpoint every few epochs and at the end.
 
     With `resume`, the run continues from `out_dir/checkpoint.pt` exactly where it stopped
     (same data stream, same updates) as if it had never been interrupted. `init` (a
     `transfer.InitState`, for `spec.init_from`) is written into a fresh run's learner
-    before its first epoch; a resumed run has it in its checkpoint already.
+    before its first epoch; a resumed run has it in its checkpoint already. `sampler`
+    says where the rollout workers step (`LocalExecutor`); the data are the same either way.
     """
     log = log or (lambda line: print(line, flush=True))
     if checkpoint_every < 1:
@@ -33,7 +35,7 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
     if ckpt.exists() and not resume:
         raise FileExistsError(f"{ckpt} exists: pass --resume to continue it, or choose "
                               "another --out")
-    runner = TrialRunner(spec, device=device)
+    runner = TrialRunner(spec, device=device, sampler=sampler)
     if resume:
         runner.load_state_dict(load_checkpoint(ckpt))
         log(f"resumed {ckpt} at epoch {runner.epoch}/{spec.epochs}")

@@ -217,23 +217,43 @@ class TrialLoop:
         self.executor.shutdown()
 
 
-class LocalExecutor:
-    """Workers and learner as objects in this process; sampling runs in one background
-    thread (MuJoCo and torch release the GIL in their heavy calls, so fitting on the main
-    thread proceeds while the workers step)."""
+SAMPLERS = ("thread", "process")
 
-    def __init__(self, spec: TrialSpec, device: str = "cpu") -> None:
+
+class LocalExecutor:
+    """Workers and learner without Ray. The learner is an object in this process; the
+    workers are objects too, sampling in one background thread (`sampler="thread"`: MuJoCo
+    and torch release the GIL in their heavy calls, so fitting proceeds while the workers
+    step), or live in one child process (`sampler="process"`: sampling gets a core of its
+    own, at the cost of a second interpreter's start-up)."""
+
+    def __init__(self, spec: TrialSpec, device: str = "cpu", sampler: str = "thread") -> None:
         from safex.algorithms import registry
         from safex.learners.learner import Learner
         from safex.workers.rollout import RolloutWorker
 
+        if sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
         config = registry.make_config(spec.algo, spec.config)
         config.check_batch(spec.steps_per_epoch)  # fail before any env is built
-        self.workers = [RolloutWorker(spec.env, spec.envs_per_worker, spec.seed, worker_id=i)
-                        for i in range(spec.num_workers)]
-        self.shape = self.workers[0].shape
-        self.learner = Learner(spec.algo, self.shape, spec.seed, config=spec.config,
-                               batch_size=spec.steps_per_epoch, device=device)
+        self.sampler = sampler
+        self._process: Any = None
+        if sampler == "process":
+            from safex.orchestration.sampler_process import ProcessWorkers
+
+            self._process = ProcessWorkers(spec.env, spec.envs_per_worker, spec.seed,
+                                           spec.num_workers)
+            self.shape = self._process.shape
+        else:
+            self.workers = [RolloutWorker(spec.env, spec.envs_per_worker, spec.seed,
+                                          worker_id=i) for i in range(spec.num_workers)]
+            self.shape = self.workers[0].shape
+        try:
+            self.learner = Learner(spec.algo, self.shape, spec.seed, config=spec.config,
+                                   batch_size=spec.steps_per_epoch, device=device)
+        except BaseException:
+            self.shutdown()
+            raise
         self.worker_restarts = 0
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler")
         self._future: Future[list[Trajectory]] | None = None
@@ -241,18 +261,28 @@ class LocalExecutor:
 
     def broadcast(self) -> None:
         weights = self.learner.get_weights()
+        if self._process is not None:
+            self._process.set_weights(weights)
+            return
         for worker in self.workers:
             worker.set_weights(weights)
 
     def start_sampling(self, steps_per_worker: int) -> None:
-        self._snapshot = [w.get_state() for w in self.workers]
+        self._snapshot = self._states()
+        if self._process is not None:
+            self._process.start_sample(steps_per_worker)
+            return
         workers = self.workers
         self._future = self._pool.submit(lambda: [w.sample(steps_per_worker) for w in workers])
 
     def collect(self, policy_version: int) -> list[Trajectory]:
-        if self._future is None:
+        if self._snapshot is None:
             raise RuntimeError("collect() without start_sampling()")
-        future, self._future, self._snapshot = self._future, None, None
+        self._snapshot = None
+        if self._process is not None:
+            return self._process.collect_sample()
+        future, self._future = self._future, None
+        assert future is not None
         return future.result()
 
     def update_policy(self, trajectories: list[Trajectory]) -> None:
@@ -267,24 +297,37 @@ class LocalExecutor:
     def load_learner_state(self, state: Mapping[str, Any]) -> None:
         self.learner.load_state_dict(state)
 
+    def _states(self) -> list[dict[str, Any]]:
+        if self._process is not None:
+            return self._process.get_states()
+        return [w.get_state() for w in self.workers]
+
     def worker_states(self) -> list[dict[str, Any]]:
         if self._snapshot is not None:
             return list(self._snapshot)
-        return [w.get_state() for w in self.workers]
+        return self._states()
 
     def set_worker_states(self, states: Sequence[Mapping[str, Any]]) -> None:
+        if self._process is not None:
+            self._process.set_states(states)
+            return
         for worker, state in zip(self.workers, states, strict=True):
             worker.set_state(state)
 
     def shutdown(self) -> None:
-        self._pool.shutdown(wait=True)
+        if hasattr(self, "_pool"):
+            self._pool.shutdown(wait=True)
+        if self._process is not None:
+            self._process.close()
+            self._process = None
 
 
 class TrialRunner(TrialLoop):
     """`safex train`'s trial: the loop over a `LocalExecutor`."""
 
-    def __init__(self, spec: TrialSpec, overlap: bool = True, device: str = "cpu") -> None:
-        super().__init__(spec, LocalExecutor(spec, device), overlap=overlap)
+    def __init__(self, spec: TrialSpec, overlap: bool = True, device: str = "cpu",
+                 sampler: str = "thread") -> None:
+        super().__init__(spec, LocalExecutor(spec, device, sampler), overlap=overlap)
 
 
 def format_epoch(metrics: Mapping[str, float], epochs: int) -> str:

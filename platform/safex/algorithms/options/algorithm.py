@@ -57,6 +57,7 @@ class _OptionDiscovery(AlgorithmBase):
         self.k = config.k_init if config.curriculum else k_max
         self._episodes: list[tuple[int, Episode]] = []
         self._scores = np.zeros(0)
+        self._k_batch = min(self.k, k_max)
         self.build_auxiliaries(config, models, seed)
 
     def rollout_spec(self) -> dict[str, Any]:
@@ -64,13 +65,14 @@ class _OptionDiscovery(AlgorithmBase):
 
     # ------------------------------------------------------------ decoder
     def _decoder_logits(self, episodes: Sequence[Episode]) -> Tensor:
-        """Logits of P_D(·|τ) per episode (VALOR: the trajectory; VIC: its final state)."""
+        """Logits of P_D(·|τ) per episode (VALOR: the trajectory; VIC: its final state)
+        over the batch's K contexts in use."""
         if self.kind == "valor":
             x = torch.as_tensor(np.stack([valor_deltas(e.states, self.config.decoder_points)
                                           for e in episodes]), dtype=torch.float32)
         else:
             x = torch.as_tensor(np.stack([e.states[-1] for e in episodes]), dtype=torch.float32)
-        return self.decoder(x)
+        return self.decoder(x)[:, :self._k_batch]
 
     @staticmethod
     def _true_log_probs(logits: Tensor, contexts: Tensor) -> Tensor:
@@ -78,12 +80,20 @@ class _OptionDiscovery(AlgorithmBase):
 
     def _state_log_probs(self, episode: Episode) -> Tensor:
         """DIAYN: log P_D(c|s_t) for t = 0 … T."""
-        logits = self.decoder(torch.as_tensor(episode.states, dtype=torch.float32))
+        logits = self._state_logits(episode)
         return torch.log_softmax(logits, -1)[:, episode.context]
+
+    def _state_logits(self, episode: Episode) -> Tensor:
+        """DIAYN's per-state logits over the batch's K contexts in use."""
+        states = torch.as_tensor(episode.states, dtype=torch.float32)
+        return self.decoder(states)[:, :self._k_batch]
 
     def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
                   costs: list[np.ndarray]) -> dict[str, float]:
         self._episodes = []
+        # The decoder's softmax runs over the contexts the batch could have drawn (K of the
+        # curriculum when it was sampled), not all K_max: P_D(c|τ) of a K-way choice.
+        self._k_batch = self.rollout_spec()["num_contexts"]
         for i, chunk in enumerate(chunks):
             episodes = complete_episodes(chunk)
             covered = sum(e.stop - e.start for e in episodes)
@@ -102,8 +112,8 @@ class _OptionDiscovery(AlgorithmBase):
                     bonus[-1] += float(logp[-1])
                     rewards[i][e.start:e.stop, e.column] += bonus
                 scores = np.array([float(p.mean()) for p in per_state])
-                hits = [float((self.decoder(torch.as_tensor(e.states, dtype=torch.float32))
-                               .argmax(-1) == e.context).float().mean()) for e in episodes]
+                hits = [float((self._state_logits(e).argmax(-1) == e.context).float().mean())
+                        for e in episodes]
             else:
                 contexts = torch.as_tensor([e.context for e in episodes])
                 logits = self._decoder_logits(episodes)
@@ -167,7 +177,8 @@ class _OptionDiscovery(AlgorithmBase):
                                          dtype=torch.float32)
                 labels = torch.as_tensor(np.concatenate(
                     [np.full(len(e.states), e.context) for e in episodes]))
-                loss = torch.nn.functional.cross_entropy(self.decoder(states), labels)
+                logits = self.decoder(states)[:, :self._k_batch]
+                loss = torch.nn.functional.cross_entropy(logits, labels)
             else:
                 loss = -self._true_log_probs(self._decoder_logits(episodes), contexts).mean()
             check_finite(f"{self.kind} decoder", {"decoder_loss": float(loss.detach())})
