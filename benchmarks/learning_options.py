@@ -32,7 +32,7 @@ P_D ≈ 0.86 and the qualitative claims.
 
 Run: `nice -n 15 python benchmarks/learning_options.py [--tasks point halfcheetah]
 [--variants curriculum uniform] [--seeds 0 10] [--paths 100] [--iterations 5000]
-[--trial-minutes M] [--jobs 2]
+[--trial-minutes M] [--jobs 2] [--set KEY=VALUE ...]
 [--out results.json]`. Trials run `--jobs` at a time, the curriculum and uniform trial of
 one seed side by side so they meet the same load; each uses one torch thread.
 """
@@ -47,6 +47,8 @@ import pathlib
 import statistics
 import time
 from typing import Any
+
+import yaml
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 #: task → (sweep file, env id, episode length)
@@ -72,14 +74,14 @@ def trial_spec(task: str, curriculum: bool) -> Any:
     raise LookupError(f"no valor trial with K={K_MAX}, curriculum={curriculum} on {env}")
 
 
-def run(job: tuple[str, str, int, int, int, float]) -> dict[str, Any]:
+def run(job: tuple[str, str, int, int, int, float, dict[str, Any]]) -> dict[str, Any]:
     import torch
 
     from safex.config.trial import TrialSpec
     from safex.orchestration.trial import TrialRunner
 
     torch.set_num_threads(1)
-    task, variant, seed, paths, iterations, minutes = job
+    task, variant, seed, paths, iterations, minutes, overrides = job
     base = trial_spec(task, variant == "curriculum")
     horizon = TASKS[task][2]
     if paths % base.envs_per_worker:
@@ -87,7 +89,8 @@ def run(job: tuple[str, str, int, int, int, float]) -> dict[str, Any]:
     batch = paths * horizon
     spec = TrialSpec(algo=base.algo, env=base.env, seed=seed, total_steps=batch * iterations,
                      steps_per_epoch=batch, num_workers=base.num_workers,
-                     envs_per_worker=base.envs_per_worker, config=dict(base.config))
+                     envs_per_worker=base.envs_per_worker,
+                     config={**base.config, **overrides})
     name = f"{task}/{variant}/s{seed}"
     runner = TrialRunner(spec)
     start, cpu0 = time.monotonic(), time.process_time()
@@ -105,7 +108,7 @@ def run(job: tuple[str, str, int, int, int, float]) -> dict[str, Any]:
               f"{row['epoch_s']:5.2f} s", flush=True)
     runner.shutdown()
     return {"task": task, "variant": variant, "seed": seed, "paths": paths,
-            "config": dict(base.config), "rows": rows,
+            "config": {**base.config, **overrides}, "rows": rows,
             "wall_s": time.monotonic() - start, "cpu_s": time.process_time() - cpu0}
 
 
@@ -131,10 +134,19 @@ def main() -> None:
     parser.add_argument("--trial-minutes", type=float, default=float("inf"),
                         help="stop each trial after this wall time (default: no limit)")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a setting of the sweep's trial (YAML value), e.g. "
+                             "decoder_steps=10; repeatable")
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="write every trial's per-iteration K, log_p, accuracy here")
     args = parser.parse_args()
-    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes)
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            parser.error(f"--set {item!r}: expected KEY=VALUE")
+        overrides[key] = yaml.safe_load(value)
+    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes, overrides)
             for task in args.tasks for seed in args.seeds for variant in args.variants]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         results = pool.map(run, jobs, chunksize=1)
@@ -145,7 +157,8 @@ def main() -> None:
         trials = [r for r in results if r["task"] == task]
         print(f"\n{TASKS[task][1]}, VALOR, {args.paths} paths per iteration "
               f"({args.paths * TASKS[task][2]:,} steps), settings of "
-              f"experiments/options/{TASKS[task][0]}: {trials[0]['config']} and {{}}")
+              f"experiments/options/{TASKS[task][0]} with overrides {overrides}: "
+              f"{trials[0]['config']}")
         reached = min(len(r["rows"]) for r in trials)
         step = max(1, reached // 15)
         header = "  ".join(f"{r['variant'][:4]}/s{r['seed']:<3} K  log_p   acc"

@@ -53,8 +53,10 @@ class OptionConfig(AlgoConfig):
     decoder_lr: float = Field(1e-3, gt=0.0)
     """Adam learning rate of the decoder (unconfirmed in the thesis; its policy rate)."""
 
-    decoder_steps: int = Field(1, ge=1)
-    """Supervised decoder steps per iteration on the epoch's episodes (unconfirmed)."""
+    decoder_steps: int = Field(10, ge=1)
+    """Supervised decoder steps per iteration on the epoch's episodes. Unconfirmed in the
+    thesis; 10 measured (benchmarks/README, issue 17): with 1 the point task's curriculum sat
+    at K = 2 for 2,363 iterations, with 10 it reached K = 40 in 941."""
 
     curriculum: bool = True
     """Grow K by eq. 4.5 when E[log P_D(c|τ)] ≥ log 0.86; False samples all K_max contexts."""
