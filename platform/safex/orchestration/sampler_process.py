@@ -66,15 +66,19 @@ def _serve(conn: Connection) -> None:
     this process once the sample in flight is back), so SIGINT is ignored here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        env_id, num_envs, seed, num_workers = _recv(conn)
+    except (EOFError, OSError):  # parent gone before it said what to build
+        return
+    try:
         from safex.workers.rollout import RolloutWorker
 
-        env_id, num_envs, seed, num_workers = _recv(conn)
         workers = [RolloutWorker(env_id, num_envs, seed, worker_id=i) for i in range(num_workers)]
         _send(conn, ("ok", workers[0].shape))
-    except (EOFError, OSError):  # parent gone before the workers were built
-        return
-    except BaseException as exc:  # reported to the parent
-        _send(conn, _error(exc))
+    except BaseException as exc:  # an env that cannot be built: reported to the parent
+        try:
+            _send(conn, _error(exc))
+        except OSError:  # parent gone
+            pass
         return
     while True:
         try:
