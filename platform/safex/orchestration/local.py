@@ -18,7 +18,7 @@ CHECKPOINT = "checkpoint.pt"
 def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
                 checkpoint_every: int = 5, log: Callable[[str], None] | None = None,
                 device: str = "cpu", init: Any = None,
-                sampler: str = "process") -> TrialRunner:
+                sampler: str = "thread") -> TrialRunner:
     """Train until the budget is spent; checkpoint every few epochs and at the end.
 
     With `resume`, the run continues from `out_dir/checkpoint.pt` exactly where it stopped
@@ -26,6 +26,8 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
     `transfer.InitState`, for `spec.init_from`) is written into a fresh run's learner
     before its first epoch; a resumed run has it in its checkpoint already. `sampler`
     says where the rollout workers step (`LocalExecutor`); the data are the same either way.
+    The CLI asks for "process"; the library default "thread" also sees envs and policy
+    families the caller registered at runtime.
     """
     log = log or (lambda line: print(line, flush=True))
     if checkpoint_every < 1:
