@@ -41,7 +41,7 @@ pytestmark = pytest.mark.slow
 
 NAME = "cli"
 TRIAL = "ppo-PointGoal1-s0"
-EPOCHS = 8
+EPOCHS = 30  # ~10 s at full speed: a SIGINT after the first report lands mid-run
 SWEEP = """\
 name: {name}
 algorithms:
@@ -233,10 +233,10 @@ def test_resume_id_as_a_ray_job_continues_that_submission_and_logs_follow_stream
     table = run_table(runs, history, default_reference())
     (row,) = [row for _, row in table.iterrows() if row["run_id"] == trial.info.run_id]
     assert history[(history["run_id"] == trial.info.run_id)
-                   & (history["key"] == "train/ep_ret")]["step"].tolist() == [
-        1, 3, 5, 7]  # 2 envs of 500 steps per epoch: episodes end every 2nd epoch, so the
-    # checkpoint's last five epochs (3-7) hold 3 measured ones and the last five measured
-    # epochs are 4 (1, 3, 5, 7): the service and the leaderboard must both take the latter
+                   & (history["key"] == "train/ep_ret")]["step"].tolist() == list(
+        range(1, EPOCHS, 2))  # 2 envs of 500 steps per epoch: episodes end every 2nd epoch,
+    # so the checkpoint's last five epochs hold 3 measured ones while the last five measured
+    # epochs reach back over 9 epochs: the service and the leaderboard must both take these
     for column, key in (("J_r", "J_r"), ("J_c", "J_c"), ("rho_c", "rho_c"),
                         ("c_fom", "c_fom"), ("norm_return", "normalized_return"),
                         ("norm_violation", "normalized_violation"),

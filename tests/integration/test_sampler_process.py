@@ -127,8 +127,9 @@ def test_ctrl_c_on_safex_train_stops_it_and_its_sampler_process(tmp_path) -> Non
         while "Epoch    2/" not in proc.stdout.readline():  # two epochs done: mid-run
             assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(timeout=60) == 130
-        assert "safex train: interrupted" in (proc.stderr.read() if proc.stderr else "")
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err[-3000:]
+        assert "safex train: interrupted" in err
         deadline = time.monotonic() + 20
         while True:  # the sampler process (same group) exits too
             try:

@@ -133,8 +133,9 @@ class ProcessWorkers:
         theirs.close()
         self._conn = Connection(ours.detach())
         self._pending = False
+        self._broken = False  # a send or receive was cut short: the stream is unusable
         try:
-            _send(self._conn, (env_id, num_envs, seed, num_workers))
+            self._send((env_id, num_envs, seed, num_workers))
             self.shape: EnvShape = self._reply("start")
         except BaseException:
             self.close()
@@ -149,9 +150,20 @@ class ProcessWorkers:
         """None while the child runs; negative N when signal N killed it."""
         return self._process.poll()
 
+    def _send(self, obj: Any) -> None:
+        self._broken = True
+        _send(self._conn, obj)
+        self._broken = False
+
+    def _recv(self) -> Any:
+        self._broken = True  # stays set if Ctrl-C or EOF cuts the message short
+        obj = _recv(self._conn)
+        self._broken = False
+        return obj
+
     def _reply(self, what: str) -> Any:
         try:
-            status, payload = _recv(self._conn)
+            status, payload = self._recv()
         except (EOFError, OSError):
             try:
                 code: int | None = self._process.wait(timeout=SHUTDOWN_TIMEOUT_S)
@@ -172,7 +184,7 @@ class ProcessWorkers:
     def _call(self, command: str, payload: Any = None) -> Any:
         if self._pending:
             raise RuntimeError(f"{command!r} while a sample is in flight")
-        _send(self._conn, (command, payload))
+        self._send((command, payload))
         return self._reply(command)
 
     def set_weights(self, weights: Mapping[str, Any]) -> None:
@@ -187,7 +199,7 @@ class ProcessWorkers:
     def start_sample(self, steps_per_worker: int) -> None:
         if self._pending:
             raise RuntimeError("start_sample while a sample is in flight")
-        _send(self._conn, ("sample", steps_per_worker))
+        self._send(("sample", steps_per_worker))
         self._pending = True
 
     def collect_sample(self) -> list[Trajectory]:
@@ -197,15 +209,19 @@ class ProcessWorkers:
         return self._reply("sample")
 
     def close(self) -> None:
-        """Stop the child (after its sample in flight, if any); kill it if it hangs."""
+        """Stop the child (after its sample in flight, if any); kill it if it hangs or if
+        an interrupted message left the stream unusable."""
         if self._process.poll() is None:
             try:
-                if self._pending:
+                if not self._broken and self._pending:
                     self.collect_sample()
-                _send(self._conn, ("close", None))
-                _recv(self._conn)
+                if not self._broken:
+                    self._send(("close", None))
+                    self._recv()
             except Exception:  # the child's own error, or it is gone: stopping anyway
                 pass
+            if self._broken:
+                self._process.kill()
             try:
                 self._process.wait(timeout=SHUTDOWN_TIMEOUT_S)
             except subprocess.TimeoutExpired:
