@@ -114,23 +114,24 @@ def test_unknown_sampler_is_refused() -> None:
         TrialRunner(_spec(), sampler="fork")
 
 
-def _as_from_a_terminal() -> None:
-    """SIGINT deliverable with its default action, as a shell starts a command: the test
-    process may have it ignored or blocked (left by earlier tests), and both are inherited
-    through exec (Python then installs no KeyboardInterrupt handler)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+# SIGINT deliverable with its default action, as a shell starts a command: the test process
+# may have it ignored or blocked (left by earlier tests), and both pass through exec (Python
+# then installs no KeyboardInterrupt handler). A launcher resets them and execs the command
+# (no preexec_fn: unsafe in a process with threads).
+AS_FROM_A_TERMINAL = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                      "signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT}); "
+                      "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])")
 
 
 def test_ctrl_c_on_safex_train_stops_it_and_its_sampler_process(tmp_path) -> None:
     """SIGINT to the terminal's process group: the parent handles it (exit 130), the child
     ignores it and is stopped by the parent; nothing of the group is left running."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "safex", "train", "--algo", "ppo", "--env", "PointGoal0",
+        [sys.executable, "-c", AS_FROM_A_TERMINAL, "-m", "safex", "train", "--algo", "ppo",
+         "--env", "PointGoal0",
          "--steps", "1000000", "--steps-per-epoch", "2000", "--num-envs", "2",
          "--set", "hidden_sizes=[16]", "--out", str(tmp_path / "run")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        preexec_fn=_as_from_a_terminal)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert proc.stdout is not None
         while "Epoch    2/" not in proc.stdout.readline():  # two epochs done: mid-run
