@@ -255,7 +255,8 @@ class LocalExecutor:
             self.shutdown()
             raise
         self.worker_restarts = 0
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler")
+        self._pool = (None if self._process is not None
+                      else ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler"))
         self._future: Future[list[Trajectory]] | None = None
         self._snapshot: list[dict[str, Any]] | None = None
 
@@ -273,6 +274,7 @@ class LocalExecutor:
             self._process.start_sample(steps_per_worker)
             return
         workers = self.workers
+        assert self._pool is not None
         self._future = self._pool.submit(lambda: [w.sample(steps_per_worker) for w in workers])
 
     def collect(self, policy_version: int) -> list[Trajectory]:
@@ -315,7 +317,7 @@ class LocalExecutor:
             worker.set_state(state)
 
     def shutdown(self) -> None:
-        if hasattr(self, "_pool"):
+        if getattr(self, "_pool", None) is not None:  # None: process sampler, or not built
             self._pool.shutdown(wait=True)
         if self._process is not None:
             self._process.close()
