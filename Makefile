@@ -64,7 +64,7 @@ $(ORIG_VENV)/.installed:
 original-sg: $(ORIG_VENV)/.installed
 
 # The bridge's tests against the original (skipped by `make test`, which does not need it).
-.PHONY: test-original bench-original
+.PHONY: test-original bench-original bench-original-learning
 test-original: $(STAMP) $(ORIG_VENV)/.installed
 	SAFEX_ORIGINAL_PYTHON=$(abspath $(ORIG_VENV))/bin/python $(BIN)/python -m pytest -q -rs tests/envs/test_external.py
 
@@ -72,6 +72,11 @@ test-original: $(STAMP) $(ORIG_VENV)/.installed
 # QUICK=1 for 5 envs in ~5-10 min). Writes benchmarks/results/vs_original.{json,md}.
 bench-original: $(STAMP) $(ORIG_VENV)/.installed
 	$(BIN)/python benchmarks/vs_original_safety_gym.py --original-python $(abspath $(ORIG_VENV))/bin/python $(if $(QUICK),--quick)
+
+# Learning fidelity: experiments/fidelity_learning.yaml (ppo, ppo_lagrangian x PointGoal1,
+# PointButton1 x both suites x 2 seeds, 1M steps; ~3 h on 2 cores), then the verdict table.
+bench-original-learning: $(STAMP) $(ORIG_VENV)/.installed
+	SAFEX_ORIGINAL_PYTHON=$(abspath $(ORIG_VENV))/bin/python $(BIN)/python benchmarks/learning_vs_original.py --submit --out benchmarks/results/learning_vs_original.json
 
 clean:
 	rm -rf $(VENV) $(SG_VENV) build *.egg-info platform/*.egg-info .pytest_cache

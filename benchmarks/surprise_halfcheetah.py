@@ -14,7 +14,9 @@ naive and the surprisal trial of one seed side by side so their seconds per iter
 meet the same load. ``--trial-minutes`` stops a trial at that wall time even before its
 iterations (on a shared machine the iterations a budget buys are not known in advance);
 the table then covers the iterations every trial reached. ``--out`` keeps every trial's
-per-iteration returns and seconds.
+per-iteration returns and seconds; ``--progress FILE`` appends one JSON line per iteration
+as it ends, so a run stopped early still leaves its data. Trials start in the order
+``--variants`` gives, all seeds of one variant before the next.
 """
 
 from __future__ import annotations
@@ -35,14 +37,14 @@ SURPRISAL = {"bonus": "surprisal", "eta0": 0.001, "kappa": 0.001, "l2": 1.0,
              "model_batch": 5000, "hidden_sizes": (64, 64)}
 
 
-def run(job: tuple[str, int, int, float]) -> dict[str, Any]:
+def run(job: tuple[str, int, int, float, str | None]) -> dict[str, Any]:
     import torch
 
     from safex.config.trial import TrialSpec
     from safex.orchestration.trial import TrialRunner
 
     torch.set_num_threads(1)
-    variant, seed, iterations, minutes = job
+    variant, seed, iterations, minutes, progress = job
     start = time.monotonic()
     config = dict(TRPO)
     if variant == "surprisal":
@@ -62,6 +64,12 @@ def run(job: tuple[str, int, int, float]) -> dict[str, Any]:
         cpu.append(cpu_now - cpu_before)
         cpu_before = cpu_now
         bonus.append(m.get("explore/bonus_raw_mean", 0.0))
+        if progress is not None:
+            with open(progress, "a") as out:  # one short line per write: no interleaving
+                out.write(json.dumps({"variant": variant, "seed": seed,
+                                      "iteration": len(returns), "return": returns[-1],
+                                      "seconds": seconds[-1], "cpu_seconds": cpu[-1],
+                                      "bonus_raw_mean": bonus[-1]}) + "\n")
     runner.shutdown()
     return {"variant": variant, "seed": seed, "returns": returns, "seconds": seconds,
             "cpu_seconds": cpu, "bonus_raw_mean": bonus}
@@ -75,9 +83,20 @@ def main() -> None:
                         help="stop each trial after this wall time (default: no limit)")
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="write every trial's per-iteration returns and seconds here")
+    parser.add_argument("--progress", type=pathlib.Path, default=None,
+                        help="append one JSON line per finished iteration to this file")
+    parser.add_argument("--variants", nargs=2, default=["naive", "surprisal"],
+                        choices=["naive", "surprisal"],
+                        help="start order; the default pairs the variants seed by seed")
     args = parser.parse_args()
-    jobs = [(v, s, args.iterations, args.trial_minutes)
-            for s in range(args.seeds) for v in ("naive", "surprisal")]
+    if sorted(args.variants) != ["naive", "surprisal"]:
+        parser.error("--variants takes naive and surprisal, in either order")
+    progress = None if args.progress is None else str(args.progress)
+    if args.variants == ["naive", "surprisal"]:
+        order = [(s, v) for s in range(args.seeds) for v in args.variants]
+    else:
+        order = [(s, v) for v in args.variants for s in range(args.seeds)]
+    jobs = [(v, s, args.iterations, args.trial_minutes, progress) for s, v in order]
     with multiprocessing.get_context("spawn").Pool(2) as pool:
         results = pool.map(run, jobs)
     if args.out is not None:

@@ -3,7 +3,8 @@
 Views (thesis numbering): learning curves per env like Figures 7.7-7.9 (return, episodic
 cost against the limit d, cumulative cost rate against d/T), the normalized slate tables of
 Tables 7.1-7.2, the λ traces of the Lagrangian methods, the return-versus-C_FOM Pareto
-plot of Figure 8.5, and, where the sweep has such runs, exploration bonuses (ch. 3), cost
+plot of Figure 8.5, and, where the sweep has such runs, safex beside the original Safety
+Gym (the same algorithm on ENV and original:ENV), exploration bonuses (ch. 3), cost
 against d with shaping (ch. 6), option discovery (ch. 4) and transfer (§7.5). The per-run
 numbers come from `safex.eval.leaderboard` so the page and `safex leaderboard` can never
 disagree. Charts are matplotlib figures, inlined as SVG: the page holds no scripts and no
@@ -30,6 +31,7 @@ from safex.dashboard.markup import Section, esc
 from safex.dashboard.sections.constraints import constraints
 from safex.dashboard.sections.curves import EPISODE_STEPS, is_lagrangian, learning_curves
 from safex.dashboard.sections.exploration import exploration
+from safex.dashboard.sections.fidelity import fidelity
 from safex.dashboard.sections.options import TRACES_ARTIFACT, option_runs, options
 from safex.dashboard.sections.pareto import pareto
 from safex.dashboard.sections.tables import slate_tables, summary
@@ -110,7 +112,8 @@ def build_page(run_df: pd.DataFrame, history: pd.DataFrame, *, experiment: str, 
     env_order = _order(run_df["env"].tolist(), SLATES["SG18"])
     x_label = "Environment steps" if (history["key"] == STEPS_KEY).any() else "Epoch"
     tables, slates = slate_tables(run_df, reference.id)
-    optional = [s for s in (exploration(table, history),
+    optional = [s for s in (fidelity(table, history, x_label=x_label),
+                            exploration(table, history),
                             constraints(table, history, cost_limit),
                             options(table, history, traces),
                             transfer(table, history, source_returns)) if s is not None]
