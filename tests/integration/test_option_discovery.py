@@ -76,6 +76,28 @@ def test_trajectory_score_is_normalised_and_spread_over_its_steps(algo: str) -> 
         torch.testing.assert_close(term[rows], torch.full((65,), float(score)))
 
 
+@pytest.mark.parametrize("algo", ["valor", "vic"])
+def test_extrinsic_term_is_left_out_only_of_unrewarded_batches_when_asked(algo: str) -> None:
+    _, learner, chunk = _sample(algo, curriculum=False, extrinsic_advantage="when_rewarded")
+    assert not np.any(chunk.rewards)  # the point task has no extrinsic reward
+    batch, _ = learner.build_batch([chunk])
+    alg = learner.algorithm
+    term = alg._trajectory_term(batch)
+    torch.testing.assert_close(alg.advantages(batch), term)
+    adv = batch.adv_r.float()  # −V: the critic's residual, not zero
+    assert float(adv.std()) > 0
+    thesis = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8) + term
+    alg.config = alg.config.model_copy(update={"extrinsic_advantage": "always"})
+    torch.testing.assert_close(alg.advantages(batch), thesis)
+    _, learner, chunk = _sample(algo, curriculum=False, extrinsic_advantage="when_rewarded")
+    chunk.rewards[7, 1] = 1.0  # one extrinsic reward: the §4.8.1 sum again
+    batch, _ = learner.build_batch([chunk])
+    adv = batch.adv_r.float()
+    torch.testing.assert_close(learner.algorithm.advantages(batch),
+                               (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8)
+                               + learner.algorithm._trajectory_term(batch))
+
+
 def test_diayn_rewards_each_state_with_its_decoder_log_likelihood() -> None:
     _, learner, chunk = _sample("diayn", curriculum=False)
     rewards = [chunk.rewards.astype(np.float64)]

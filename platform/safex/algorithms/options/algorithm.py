@@ -138,10 +138,19 @@ class _OptionDiscovery(AlgorithmBase):
             term[torch.as_tensor(rows)] = score
         return term
 
+    def advantages(self, batch: Batch) -> Tensor:
+        """Â_t of §4.8.1 per batch row (see the module doc and `extrinsic_advantage`)."""
+        term = self._trajectory_term(batch)
+        rewarded = any(bool(np.any(chunk.rewards != 0.0)) for chunk in batch.chunks)
+        if self.kind != "diayn" and self.config.extrinsic_advantage == "when_rewarded" \
+                and not rewarded:
+            return term
+        adv = batch.adv_r.float()
+        return (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8) + term
+
     def update_policy(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
-        adv = batch.adv_r.float()
-        adv = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8) + self._trajectory_term(batch)
+        adv = self.advantages(batch)
         inputs, rows = batch.policy_inputs()
         actions, adv = batch.take(batch.actions, rows), batch.take(adv, rows)
         actor = self.models.actor

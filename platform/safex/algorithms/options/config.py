@@ -58,6 +58,12 @@ class OptionConfig(AlgoConfig):
     thesis; 10 measured (benchmarks/README, issue 17): with 1 the point task's curriculum sat
     at K = 2 for 2,363 iterations, with 10 it reached K = 40 in 941."""
 
+    extrinsic_advantage: Literal["always", "when_rewarded"] = "always"
+    """VALOR, VIC: "always" adds normalize(G_t − V(s_t, c)) as §4.8.1 writes it;
+    "when_rewarded" leaves it out of a batch whose extrinsic rewards are all zero (the option
+    tasks but Ant), where it is only the critic's residual −V scaled to unit variance: noise
+    as large as the decoder's signal. DIAYN's return holds its decoder reward: always kept."""
+
     curriculum: bool = True
     """Grow K by eq. 4.5 when E[log P_D(c|τ)] ≥ log 0.86; False samples all K_max contexts."""
 
