@@ -218,6 +218,20 @@ def test_cpo_active_constraint_keeps_linearised_cost_within_slack():
     assert stats["surr_cost_change"] <= 0.01 and stats["surr_reward_change"] >= 0.0
 
 
+def test_cpo_from_an_infeasible_iterate_cuts_cost_even_at_a_loss_of_reward():
+    """c > 0 with a feasible sub-problem: where cost rises with reward, the step onto the
+    constraint plane lowers both, and it must be taken (a reward-gain check rejects it)."""
+    c = cfg("cpo", cost_limit=25.0, episode_length=100)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=26.0)  # c = +0.01 per step
+    batch = dataclasses.replace(batch, adv_c=batch.adv_r)  # cost exactly as reward
+    stats = algorithm_class("cpo")(c, m, seed=0).update(batch)
+    assert stats["cpo_case"] == CPO_CASE_CODES["active"] and stats["cpo_c"] > 0.0
+    assert stats["expected_cost_change"] == pytest.approx(-0.01, rel=1e-2)  # onto the plane
+    assert stats["line_search_frac"] == 1.0 and stats["kl"] <= c.max_kl * (1 + 1e-4)
+    assert stats["surr_cost_change"] < 0.0 and stats["surr_reward_change"] < 0.0
+
+
 def test_cpo_with_slack_behaves_like_trpo():
     c = cfg("cpo", cost_limit=1e6)
     m = models_for(c)

@@ -14,11 +14,15 @@ which rescales g but not the solution: x* depends on g only through its directio
 the trust region.
 
 Line-search acceptance (fractions 1, c, c², …): exact mean KL ≤ max_kl, and
-* recovery: the cost surrogate decreases (reward not required);
-* otherwise: the reward surrogate does not decrease and the cost surrogate change
-  ΔL_C ≤ max(−c, 0). For c ≤ 0 this is the linearised constraint c + ΔL_C ≤ 0; for an
-  infeasible iterate (c > 0, sub-problem still feasible) the literal constraint would get
-  *harder* at smaller fractions, so we only require a decrease, as in recovery.
+* recovery: the cost surrogate decreases;
+* an infeasible iterate (c > 0, sub-problem still feasible): ΔL_C ≤ 0. The literal
+  constraint c + ΔL_C ≤ 0 would get *harder* at smaller fractions, so only a decrease is
+  required, and no reward gain: this step exists to cut the cost, and where cost and reward
+  rise together it must cost reward. (Requiring a gain here rejected such steps, and CPO's
+  cost then stayed above d; Achiam's CPO and safety-starter-agents code check the reward
+  only for a feasible iterate.)
+* a feasible iterate (c ≤ 0): the reward surrogate does not decrease and the linearised
+  constraint holds, ΔL_C ≤ −c.
 If no fraction is accepted θ_old is kept (``line_search_frac`` 0).
 """
 
@@ -120,8 +124,10 @@ class CPO(AlgorithmBase):
                 raise NonFiniteInLineSearch({"kl": m["kl"], "d_r": d_r, "d_c": d_c})
             if recovery:
                 ok = d_c < 0.0
+            elif c > 0.0:
+                ok = d_c <= 0.0
             else:
-                ok = d_r >= 0.0 and d_c <= max(-c, 0.0)
+                ok = d_r >= 0.0 and d_c <= -c
             return m["kl"] <= cfg.max_kl and ok, {"d_r": d_r, "d_c": d_c}
 
         frac, info = run_line_search(evaluate, cfg, actor, theta_old)
