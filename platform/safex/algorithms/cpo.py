@@ -23,7 +23,9 @@ Line-search acceptance (fractions 1, c, c², …): exact mean KL ≤ max_kl, and
   only for a feasible iterate.)
 * a feasible iterate (c ≤ 0): the reward surrogate does not decrease and the linearised
   constraint holds, ΔL_C ≤ −c.
-If no fraction is accepted θ_old is kept (``line_search_frac`` 0).
+If no fraction is accepted θ_old is kept (``line_search_frac`` 0); in the two recovery cases
+the reference code keeps the last fraction tried (0.8¹⁴ of the step) instead, a difference of
+at most 4% of one step that we leave for the safer choice.
 """
 
 from __future__ import annotations
