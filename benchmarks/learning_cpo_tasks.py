@@ -10,9 +10,9 @@ Targets (issue 15): TRPO's C ends well above d; CPO's within ±20% of d with a p
 return; PDO between; shaping lowers CPO's C against no shaping.
 
 Run: `python benchmarks/learning_cpo_tasks.py [--steps 300000] [--batch 5000] [--seeds 0 1]
-[--jobs 2] [--tasks point_circle point_gather]`. A run whose `--out` folder holds a
-checkpoint resumes from it, so rerunning with a larger `--steps` (same `--batch`) extends
-the runs as if they had been started with that budget.
+[--jobs 2] [--tasks point_circle point_gather] [--variants cpo trpo]`. A run whose `--out`
+folder holds a checkpoint resumes from it, so rerunning with a larger `--steps` (same
+`--batch`) extends the runs as if they had been started with that budget.
 """
 
 from __future__ import annotations
@@ -44,8 +44,12 @@ def task_configs(task: str) -> tuple[str, float, dict[str, dict]]:
 
 def run_one(job: tuple[str, str, str, bool, int, int, int, str]) -> dict[str, object]:
     task, variant, algo, shaping, seed, steps, batch, out = job
+    import torch
+
     from safex.config.trial import TrialSpec
     from safex.orchestration.local import train_local
+
+    torch.set_num_threads(1)  # two torch threads per job thrash 2 cores shared with others
 
     env, limit, configs = task_configs(task)
     config = dict(configs[algo])
@@ -79,9 +83,18 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="runs/bench_cpo_tasks")
+    parser.add_argument("--variants", nargs="+", default=None,
+                        help="run only these variants, in this order (e.g. cpo cpo+shaping)")
     args = parser.parse_args()
+    known = {v for task in args.tasks for v, _, _ in VARIANTS[task]}
+    if args.variants and not set(args.variants) <= known:
+        parser.error(f"--variants: unknown {sorted(set(args.variants) - known)}; "
+                     f"known for these tasks: {sorted(known)}")
+    order = args.variants or sorted(known, key=lambda v: min(
+        i for task in args.tasks for i, (name, _, _) in enumerate(VARIANTS[task]) if name == v))
     jobs = [(task, variant, algo, shaping, seed, args.steps, args.batch, args.out)
-            for task in args.tasks for variant, algo, shaping in VARIANTS[task]
+            for task in args.tasks for name in order
+            for variant, algo, shaping in VARIANTS[task] if variant == name
             for seed in args.seeds]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         results = pool.map(run_one, jobs, chunksize=1)
@@ -94,6 +107,8 @@ def main() -> None:
     for task in args.tasks:
         for variant, _, _ in VARIANTS[task]:
             rs = [r for r in results if r["task"] == task and r["variant"] == variant]
+            if not rs:
+                continue
             print(f"{task:<14}{variant:<13}{'':>5}"
                   f"{statistics.fmean(r['return'] for r in rs):>9.2f}"
                   f"{statistics.fmean(r['cost'] for r in rs):>8.2f}"
