@@ -9,6 +9,7 @@ algorithms:
     gamma: 0.995
     lam: 0.95
     cost_gamma: 1.0
+    time_limit: terminal
     cost_lam: 1.0
     hidden_sizes: [64, 32]
     log_std_init: 0.0
@@ -21,6 +22,7 @@ algorithms:
     gamma: 0.995
     lam: 0.95
     cost_gamma: 1.0
+    time_limit: terminal
     cost_lam: 1.0
     hidden_sizes: [64, 32]
     log_std_init: 0.0

@@ -6,6 +6,7 @@ algorithms:
     gamma: 0.995
     lam: 0.95
     cost_gamma: 1.0
+    time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01
@@ -18,6 +19,7 @@ algorithms:
     gamma: 0.995
     lam: 0.95
     cost_gamma: 1.0
+    time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01
@@ -32,6 +34,7 @@ algorithms:
     gamma: 0.995
     lam: 0.95
     cost_gamma: 1.0
+    time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01

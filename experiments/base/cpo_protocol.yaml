@@ -7,6 +7,8 @@
 # policy (64, 32) tanh with a learned state-independent log-std starting at log 1 = 0,
 # critics of the same shape; CG 10 iterations, damping 1e-5, backtracking 0.8 x 15, Fisher
 # products on 20% of the batch. PDO is trpo_lagrangian with ν ← (ν + 0.01(J_C − d))⁺.
+# time_limit: terminal: the rollout length ends the task with value 0, as rllab's GAE did
+# (a bootstrapped γ_C = 1 cost critic left CPO's C at 1.5 d on Point-Gather, benchmarks/README).
 
 seeds: 5                            # 5 in the Point tasks (Fig. 6.1); the Ant/Humanoid files use 10
 

@@ -63,6 +63,36 @@ def test_learner_bootstraps_truncation_from_final_obs() -> None:
     assert batch.adv_r[999].item() == pytest.approx(delta, rel=1e-5, abs=1e-6)
 
 
+@pytest.mark.parametrize("time_limit", ["bootstrap", "terminal"])
+def test_time_limit_terminal_gives_the_finite_horizon_cost_to_go(time_limit: str) -> None:
+    """Point-Gather's 15-step episodes end by truncation; with time_limit "terminal" the
+    cost return of every step is exactly the cost left in its episode (γ_C = λ_C = 1), as
+    the CPO code computed it; "bootstrap" adds V_C of the state the episode stopped in."""
+    worker = RolloutWorker("PointGather", num_envs=2, seed=2)
+    shape = worker.shape
+    config = {"hidden_sizes": (16,), "cost_gamma": 1.0, "cost_lam": 1.0,
+              "time_limit": time_limit}
+    learner = Learner("cpo", shape, seed=0, config=config)
+    worker.set_weights(learner.get_weights())
+    traj = worker.sample(2 * 45)  # three whole 15-step episodes per env
+    assert traj.truncated.sum() == 6 and not traj.terminated.any()
+    batch, _ = learner.build_batch([traj])
+    ret_c = batch.ret_c.numpy().reshape(45, 2)
+    left = np.flip(np.cumsum(np.flip(traj.costs.reshape(3, 15, 2), 1), 1), 1).reshape(45, 2)
+    with torch.no_grad():
+        v_final = learner.models.cost_critic(learner._normalize(traj.final_obs)).numpy()
+    assert np.abs(v_final).min() > 1e-3  # the two modes differ visibly
+    rows, cols = np.divmod(traj.final_index, 2)
+    tail = np.zeros((45, 2))
+    if time_limit == "bootstrap":
+        for r, c, v in zip(rows, cols, v_final, strict=True):
+            tail[r - 14:r + 1, c] = v  # each step of that episode carries V_C(s_15)
+    np.testing.assert_allclose(ret_c, left + tail, rtol=1e-5, atol=1e-5)
+    values_c = batch.values_c.numpy().reshape(45, 2)
+    np.testing.assert_allclose(batch.adv_c.numpy().reshape(45, 2), ret_c - values_c,
+                               rtol=1e-5, atol=1e-5)
+
+
 def test_arrival_order_does_not_change_the_update() -> None:
     workers = [_worker("PointGoal1", 2, seed=3, worker_id=i) for i in range(2)]
     chunks = [w.sample(400) for w in workers]

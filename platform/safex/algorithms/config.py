@@ -53,6 +53,13 @@ class AlgoConfig(_Frozen):
     cost_lam: float = Field(0.97, ge=0.0, le=1.0)
     """GAE λ for cost advantages. §6.11.2 found λ_C < 1 important (0.5–0.92 on hard tasks)."""
 
+    time_limit: Literal["bootstrap", "terminal"] = "bootstrap"
+    """How an episode cut by the env's time limit ends for GAE and the critics' targets.
+    "bootstrap" values the state it stopped in, V(s_T): the episode could have gone on.
+    "terminal" gives that state value 0, as rllab and safety-starter-agents did: the
+    finite-horizon return, which is what the CPO tasks' J_C and d count (with γ_C = 1 a
+    bootstrapped cost critic chases an unbounded target on a 15-step task)."""
+
     hidden_sizes: tuple[int, ...] = (256, 256)
     """Hidden layer widths of the actor and of each critic (separate nets, §7.4.2)."""
 

@@ -143,9 +143,12 @@ class Learner:
             final_context = None if context is None else context[torch.as_tensor(flat)]
             boot_r[rows, cols], boot_c[rows, cols] = self._values(
                 self._normalize(traj.final_obs[keep]), final_context)
-        adv_r, ret_r = discounted_gae(rewards, v_r, boot_r, traj.terminated, traj.truncated,
+        terminated, truncated = traj.terminated, traj.truncated
+        if cfg.time_limit == "terminal":  # the time limit ends the task: no bootstrap
+            terminated, truncated = terminated | truncated, np.zeros_like(truncated)
+        adv_r, ret_r = discounted_gae(rewards, v_r, boot_r, terminated, truncated,
                                       cfg.gamma, cfg.lam)
-        adv_c, ret_c = discounted_gae(costs, v_c, boot_c, traj.terminated, traj.truncated,
+        adv_c, ret_c = discounted_gae(costs, v_c, boot_c, terminated, truncated,
                                       cfg.cost_gamma, cfg.cost_lam)
         return {"adv_r": adv_r, "adv_c": adv_c, "ret_r": ret_r, "ret_c": ret_c,
                 "values_r": v_r, "values_c": v_c}
