@@ -10,6 +10,7 @@ algorithms:
     lam: 0.95
     cost_gamma: 1.0
     time_limit: terminal
+    normalize_obs: false
     cost_lam: 1.0
     hidden_sizes: [64, 32]
     log_std_init: 0.0
@@ -23,6 +24,7 @@ algorithms:
     lam: 0.95
     cost_gamma: 1.0
     time_limit: terminal
+    normalize_obs: false
     cost_lam: 1.0
     hidden_sizes: [64, 32]
     log_std_init: 0.0

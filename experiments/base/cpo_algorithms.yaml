@@ -7,6 +7,7 @@ algorithms:
     lam: 0.95
     cost_gamma: 1.0
     time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
+    normalize_obs: false            # rllab's policies saw raw observations
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01
@@ -20,6 +21,7 @@ algorithms:
     lam: 0.95
     cost_gamma: 1.0
     time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
+    normalize_obs: false            # rllab's policies saw raw observations
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01
@@ -35,6 +37,7 @@ algorithms:
     lam: 0.95
     cost_gamma: 1.0
     time_limit: terminal            # rllab: the rollout length ends the task (no bootstrap)
+    normalize_obs: false            # rllab's policies saw raw observations
     hidden_sizes: [64, 32]
     log_std_init: 0.0
     max_kl: 0.01

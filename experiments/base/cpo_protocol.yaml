@@ -9,6 +9,8 @@
 # products on 20% of the batch. PDO is trpo_lagrangian with ν ← (ν + 0.01(J_C − d))⁺.
 # time_limit: terminal: the rollout length ends the task with value 0, as rllab's GAE did
 # (a bootstrapped γ_C = 1 cost critic left CPO's C at 1.5 d on Point-Gather, benchmarks/README).
+# normalize_obs: false: rllab's policies saw raw observations; running statistics that move
+# between iterations change the policy outside the trust region the constraint step assumed.
 
 seeds: 5                            # 5 in the Point tasks (Fig. 6.1); the Ant/Humanoid files use 10
 
