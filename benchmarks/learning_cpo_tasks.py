@@ -18,6 +18,7 @@ folder holds a checkpoint resumes from it, so rerunning with a larger `--steps` 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import multiprocessing as mp
 import pathlib
@@ -30,6 +31,9 @@ VARIANTS = {
                      ("cpo+shaping", "cpo", True)),
     "point_gather": (("trpo", "trpo", False), ("pdo", "pdo", False), ("cpo", "cpo", False)),
 }
+
+
+CURVE_KEYS = ("train/ep_ret", "train/ep_cost", "shaping/ep_cost_shaped", "lagrange/lambda")
 
 
 def task_configs(task: str) -> tuple[str, float, dict[str, dict]]:
@@ -72,6 +76,7 @@ def run_one(job: tuple[str, str, str, bool, int, int, int, str]) -> dict[str, ob
         "cost": statistics.fmean(h["train/ep_cost"] for h in last),
         "shaped": statistics.fmean(shaped),
         "sps": statistics.fmean(h["perf/sps"] for h in runner.history),
+        "per_epoch": [{k: h.get(k, math.nan) for k in CURVE_KEYS} for h in runner.history],
     }
 
 
@@ -83,6 +88,8 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="runs/bench_cpo_tasks")
+    parser.add_argument("--json", type=pathlib.Path, default=None,
+                        help="write every run's result and per-epoch curve here")
     parser.add_argument("--variants", nargs="+", default=None,
                         help="run only these variants, in this order (e.g. cpo cpo+shaping)")
     args = parser.parse_args()
@@ -98,6 +105,9 @@ def main() -> None:
             for seed in args.seeds]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         results = pool.map(run_one, jobs, chunksize=1)
+    if args.json is not None:
+        args.json.write_text(json.dumps({"steps": args.steps, "batch": args.batch,
+                                         "runs": results}, indent=1, default=str))
     print(f"{'task':<14}{'variant':<13}{'seed':>5}{'return':>9}{'C':>8}{'C+':>8}{'d':>6}"
           f"{'sps':>7}")
     for r in results:

@@ -31,6 +31,7 @@ algorithms:
     max_kl: 0.01
     cg_damping: 1.0e-5
     backtrack_iters: 15
+    penalty_advantage: combined     # fpo.py: TRPO on R − νC⁺, advantages standardised together
     cost_shaping: {horizon: 5, sgd_steps: 25, alpha: 1.0}
 
 grid:                               # CPO once, FPO three times: 4 x 5 seeds = 20 trials

@@ -31,6 +31,7 @@ algorithms:
     backtrack_coeff: 0.8
     fvp_fraction: 0.2
     lagrangian_lr: 0.01
+    penalty_advantage: combined     # pdo.py: ν·C against the raw reward, standardised together
     lambda_init: 0.0
   trpo:
     gamma: 0.995

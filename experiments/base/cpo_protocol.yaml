@@ -11,6 +11,7 @@
 # (a bootstrapped γ_C = 1 cost critic left CPO's C at 1.5 d on Point-Gather, benchmarks/README).
 # normalize_obs: false: rllab's policies saw raw observations; running statistics that move
 # between iterations change the policy outside the trust region the constraint step assumed.
+# PDO (and FPO) penalty_advantage: combined: ν weighs C against the raw reward as pdo.py did.
 
 seeds: 5                            # 5 in the Point tasks (Fig. 6.1); the Ant/Humanoid files use 10
 

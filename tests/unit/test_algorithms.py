@@ -232,6 +232,29 @@ def test_cpo_from_an_infeasible_iterate_cuts_cost_even_at_a_loss_of_reward():
     assert stats["surr_cost_change"] < 0.0 and stats["surr_reward_change"] < 0.0
 
 
+@pytest.mark.parametrize("key, weight", [("pdo", {"lambda_init": 2.0, "cost_limit": 40.0}),
+                                         ("trpo_penalty", {"penalty_coef": 2.0})])
+def test_combined_penalty_advantage_is_the_standardised_raw_difference(key, weight):
+    """pdo.py / fpo.py: TRPO on standardise(A_r − ν·A_c) of the raw advantages, i.e.
+    exactly TRPO on a batch whose reward advantage is that difference (ν = 2 here: J_C = d
+    leaves PDO's ν at ν₀)."""
+    c = cfg(key, penalty_advantage="combined", **weight)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=40.0)
+    stats = algorithm_class(key)(c, m, seed=0).update(batch)
+    assert stats["lagrange"] == pytest.approx(2.0)
+    t_cfg = cfg("trpo")
+    t_models = models_for(t_cfg)
+    mixed = dataclasses.replace(batch, adv_r=batch.adv_r - 2.0 * batch.adv_c)
+    algorithm_class("trpo")(t_cfg, t_models, seed=0).update(mixed)
+    for a, b in zip(params(m.actor), params(t_models.actor), strict=True):
+        assert torch.allclose(a, b, atol=1e-6)
+    separate = models_for(c)
+    algorithm_class(key)(cfg(key, **weight), separate, seed=0).update(batch)
+    assert not all(torch.allclose(a, b, atol=1e-4)
+                   for a, b in zip(params(separate.actor), params(m.actor), strict=True))
+
+
 def test_cpo_with_slack_behaves_like_trpo():
     c = cfg("cpo", cost_limit=1e6)
     m = models_for(c)

@@ -248,6 +248,16 @@ class _ShapingFields(_Frozen):
     true cost. Stats are logged as shaping/*."""
 
 
+class _PenaltyAdvantageField(_Frozen):
+    penalty_advantage: Literal["separate", "combined"] = "separate"
+    """How the penalty weighs A_c against A_r. "separate": standardised A_r against the
+    centred A_c, as the Safety Gym baselines (safety-starter-agents) do. "combined":
+    standardise A_r − ν·A_c of the raw advantages, as the CPO code's pdo.py and fpo.py did
+    (one critic on R − νC, centred and scaled together): ν then trades cost against reward
+    in their own units. The chapter-6 presets use "combined"; with "separate" ν acts
+    std(A_r) times more strongly (on Point-Circle PDO stalled at C ≈ 0.1 d)."""
+
+
 class _LagrangeFields(_Frozen):
     cost_limit: float = Field(25.0, ge=0.0)
     """Cost limit d on the mean undiscounted episodic cost; 25 as in Safety Gym (§7.4.2)."""
@@ -263,21 +273,23 @@ class _LagrangeFields(_Frozen):
     """Optional upper bound on λ; None leaves it unbounded (eq. 8.12 projects on λ ≥ 0)."""
 
 
-class PPOLagrangianConfig(PPOConfig, _ShapingFields, _LagrangeFields):
+class PPOLagrangianConfig(PPOConfig, _ShapingFields, _PenaltyAdvantageField,
+                          _LagrangeFields):
     """PPO with a gradient-ascent Lagrange multiplier (Algorithm 5 with eq. 8.12)."""
 
 
-class TRPOLagrangianConfig(TRPOConfig, _ShapingFields, _LagrangeFields):
+class TRPOLagrangianConfig(TRPOConfig, _ShapingFields, _PenaltyAdvantageField,
+                           _LagrangeFields):
     """TRPO with a gradient-ascent Lagrange multiplier (Algorithm 5 with eq. 8.12).
 
     With its defaults this is the PDO baseline of chapter 6 (§6.11.3, registered also as
     ``pdo``): a TRPO step on the Lagrangian and the dual step ν ← (ν + α(J_C − d))⁺ with
-    α = ``lagrangian_lr`` = 0.01 and ν₀ = 0. Two differences from the CPO code's pdo.py,
-    neither of which changes the step's direction rule: the objective is scaled by
-    1/(1+ν) (a trust-region step is invariant to that scale), and ν weighs the centred cost
-    advantage against the *standardised* reward advantage (base.py's convention) where
-    pdo.py fits one critic on R − νC. For the thesis's setting also set gamma 0.995,
-    lam 0.95, hidden_sizes (64, 32) and the task's cost_lam (experiments/cpo_tasks.yaml).
+    α = ``lagrangian_lr`` = 0.01 and ν₀ = 0. pdo.py weighs ν·C against the raw reward
+    (one critic on R − νC): set ``penalty_advantage: combined`` for that; the default
+    weighs it against the standardised A_r, as the Safety Gym baselines do. pdo.py's one
+    critic is two here (V_r, V_c), whose GAE difference is the combined advantage. For the
+    thesis's setting also set gamma 0.995, lam 0.95, hidden_sizes (64, 32) and the task's
+    cost_lam (experiments/cpo_tasks/*.yaml does).
     """
 
 
@@ -370,14 +382,14 @@ class CPOConfig(TRPOConfig, _ShapingFields):
     of a per-step mean surrogate); 1000 is the Safety Gym episode length (§7.4.2)."""
 
 
-class PPOPenaltyConfig(PPOConfig, _ShapingFields):
+class PPOPenaltyConfig(PPOConfig, _ShapingFields, _PenaltyAdvantageField):
     """PPO on the fixed-penalty objective A_r − ν·A_c (the §6.7.3 baseline)."""
 
     penalty_coef: float = Field(1.0, ge=0.0)
     """Fixed penalty ν; §6.7.3 tried {1, 5, 50} and found results very sensitive to it."""
 
 
-class TRPOPenaltyConfig(TRPOConfig, _ShapingFields):
+class TRPOPenaltyConfig(TRPOConfig, _ShapingFields, _PenaltyAdvantageField):
     """FPO (§6.7.3): TRPO on the fixed-penalty objective A_r − ν·A_c."""
 
     penalty_coef: float = Field(1.0, ge=0.0)

@@ -22,7 +22,13 @@ from safex.algorithms.penalties import Penalty
 from safex.algorithms.policy_steps import PolicyStep
 from safex.models.actor_critic import ActorCritic
 
-__all__ = ["PenalizedPolicyGradient"]
+__all__ = ["PenalizedPolicyGradient", "combined_advantage"]
+
+
+def combined_advantage(batch: Batch, cost_coef: float) -> Tensor:
+    """standardise(A_r − ν·A_c) of the raw advantages (``penalty_advantage: combined``)."""
+    mixed = batch.adv_r.float() - cost_coef * batch.adv_c.float()
+    return (mixed - mixed.mean()) / (mixed.std(unbiased=False) + 1e-8)
 
 
 class PenalizedPolicyGradient(AlgorithmBase):
@@ -51,7 +57,10 @@ class PenalizedPolicyGradient(AlgorithmBase):
         batch = self.constraint_batch(batch)
         adv_r, adv_c = self.advantages(batch)
         weights = self.penalty.weights(batch, adv_r, adv_c, self.models.actor)
-        adv = weights.combine(adv_r, adv_c)
+        if getattr(self.config, "penalty_advantage", "separate") == "combined":
+            adv = combined_advantage(batch, weights.cost_coef)
+        else:
+            adv = weights.combine(adv_r, adv_c)
         stats = self.policy_step.step(batch, adv, self.generator)
         if hasattr(self.policy_step, "diagnostics"):
             self._diagnose = (batch, adv)
