@@ -254,8 +254,8 @@ class _PenaltyAdvantageField(_Frozen):
     centred A_c, as the Safety Gym baselines (safety-starter-agents) do. "combined":
     standardise A_r − ν·A_c of the raw advantages, as the CPO code's pdo.py and fpo.py did
     (one critic on R − νC, centred and scaled together): ν then trades cost against reward
-    in their own units. The chapter-6 presets use "combined"; with "separate" ν acts
-    std(A_r) times more strongly (on Point-Circle PDO stalled at C ≈ 0.1 d)."""
+    in their own units. The chapter-6 presets use "combined"; with "separate" the same ν
+    acts std(A_r) times more strongly."""
 
 
 class _LagrangeFields(_Frozen):
