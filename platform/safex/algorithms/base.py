@@ -324,12 +324,15 @@ class AlgorithmBase:
         return stats
 
 
+def standardize(x: Tensor) -> Tensor:
+    """(x − mean) / (population std + 1e-8): the batch normalisation of advantages."""
+    return (x - x.mean()) / (x.std(unbiased=False) + 1e-8)
+
+
 def normalize_advantages(batch: Batch) -> tuple[Tensor, Tensor]:
     """(standardised A_r, centred A_c); see the module docstring for why they differ."""
-    adv_r = batch.adv_r.float()
     adv_c = batch.adv_c.float()
-    adv_r = (adv_r - adv_r.mean()) / (adv_r.std(unbiased=False) + 1e-8)
-    return adv_r, adv_c - adv_c.mean()
+    return standardize(batch.adv_r.float()), adv_c - adv_c.mean()
 
 
 def explained_variance(values: Tensor, targets: Tensor) -> float:

@@ -17,7 +17,13 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from safex.algorithms.base import AlgorithmBase, Batch, CriticFitter, normalize_advantages
+from safex.algorithms.base import (
+    AlgorithmBase,
+    Batch,
+    CriticFitter,
+    normalize_advantages,
+    standardize,
+)
 from safex.algorithms.penalties import Penalty
 from safex.algorithms.policy_steps import PolicyStep
 from safex.models.actor_critic import ActorCritic
@@ -27,8 +33,7 @@ __all__ = ["PenalizedPolicyGradient", "combined_advantage"]
 
 def combined_advantage(batch: Batch, cost_coef: float) -> Tensor:
     """standardise(A_r − ν·A_c) of the raw advantages (``penalty_advantage: combined``)."""
-    mixed = batch.adv_r.float() - cost_coef * batch.adv_c.float()
-    return (mixed - mixed.mean()) / (mixed.std(unbiased=False) + 1e-8)
+    return standardize(batch.adv_r.float() - cost_coef * batch.adv_c.float())
 
 
 class PenalizedPolicyGradient(AlgorithmBase):

@@ -138,7 +138,7 @@ class Learner:
         last_context = None if context is None else context.reshape(horizon, n)[-1]
         boot_r[-1], boot_c[-1] = self._values(self._normalize(traj.last_obs), last_context)
         keep, flat = traj.truncation_rows()
-        if flat.size:
+        if flat.size and cfg.time_limit == "bootstrap":  # "terminal" never reads them
             rows, cols = np.divmod(flat, n)
             final_context = None if context is None else context[torch.as_tensor(flat)]
             boot_r[rows, cols], boot_c[rows, cols] = self._values(

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from safex.algorithms.base import AlgorithmBase, Batch, CriticFitter, check_finite
+from safex.algorithms.base import AlgorithmBase, Batch, CriticFitter, check_finite, standardize
 from safex.algorithms.options.config import OptionConfig
 from safex.algorithms.options.curriculum import THRESHOLD, grow
 from safex.algorithms.options.decoders import MLPDecoder, SequenceDecoder
@@ -130,7 +130,7 @@ class _OptionDiscovery(AlgorithmBase):
         if self.kind == "diayn" or not len(self._scores):
             return term
         scores = torch.as_tensor(self._scores, dtype=torch.float32)
-        scores = (scores - scores.mean()) / (scores.std(unbiased=False) + 1e-8)
+        scores = standardize(scores)
         offsets = np.cumsum([0] + [c.num_steps for c in batch.chunks])
         for (i, e), score in zip(self._episodes, scores, strict=True):
             n = batch.chunks[i].rewards.shape[1]
@@ -141,12 +141,10 @@ class _OptionDiscovery(AlgorithmBase):
     def advantages(self, batch: Batch) -> Tensor:
         """Â_t of §4.8.1 per batch row (see the module doc and `extrinsic_advantage`)."""
         term = self._trajectory_term(batch)
-        rewarded = any(bool(np.any(chunk.rewards != 0.0)) for chunk in batch.chunks)
-        if self.kind != "diayn" and self.config.extrinsic_advantage == "when_rewarded" \
-                and not rewarded:
+        if (self.kind != "diayn" and self.config.extrinsic_advantage == "when_rewarded"
+                and not any(np.any(chunk.rewards) for chunk in batch.chunks)):
             return term
-        adv = batch.adv_r.float()
-        return (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8) + term
+        return standardize(batch.adv_r.float()) + term
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         cfg = self.config

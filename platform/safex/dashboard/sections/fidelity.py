@@ -12,8 +12,9 @@ from __future__ import annotations
 import pandas as pd
 
 from safex.dashboard.data import curve_frame
-from safex.dashboard.figures import Chart, RefLine, band_figure, color_map, format_number
+from safex.dashboard.figures import RefLine, color_map, format_number
 from safex.dashboard.markup import Section, charts_row, esc, table
+from safex.dashboard.sections.curves import curve_chart
 from safex.eval.suite_comparison import compare_suites, original_counterparts
 
 __all__ = ["SUITES", "fidelity", "suite_runs"]
@@ -36,11 +37,6 @@ def suite_runs(runs: pd.DataFrame) -> pd.DataFrame:
     variant = keep["variant"] if "variant" in keep.columns else keep["algorithm"]
     keep["series"] = variant.astype(str) + " · " + keep["suite"]
     return keep
-
-
-def _band(c: pd.DataFrame) -> pd.DataFrame:
-    return pd.DataFrame({"series": c["series"], "x": c["x"], "mean": c["mean"],
-                         "lo": c["mean"] - c["std"], "hi": c["mean"] + c["std"]})
 
 
 def _seeds(n: int) -> str:
@@ -70,17 +66,14 @@ def fidelity(runs: pd.DataFrame, history: pd.DataFrame, *, x_label: str) -> Sect
     for env in sorted(paired["env"].unique()):
         here = paired[paired["env"] == env]
         d = float(here["cost_limit"].mode().iloc[0])
-        ret = curves[RETURN_KEY][curves[RETURN_KEY]["env"] == env]
-        cost = curves[COST_KEY][curves[COST_KEY]["env"] == env]
         names = [n for n in order if n in set(here["series"])]
-        titles = (f"{env}: return, safex and original", f"{env}: cost, safex and original")
         env_charts = [
-            Chart(f"fidelity-{env}-return", titles[0], band_figure(
-                _band(ret), title=titles[0], x_label=x_label, y_label="AverageEpRet",
-                colors=colors, order=names)),
-            Chart(f"fidelity-{env}-cost", titles[1], band_figure(
-                _band(cost), title=titles[1], x_label=x_label, y_label="AverageEpCost",
-                colors=colors, order=names, refs=[RefLine(d, f"d = {format_number(d)}")]))]
+            curve_chart(curves[key], env=env, series="series", names=names, colors=colors,
+                        title=f"{what}, safex and original", y_label=y_label,
+                        x_label=x_label, refs=refs, slug=f"fidelity-{env}-{what}")
+            for key, what, y_label, refs in (
+                (RETURN_KEY, "return", "AverageEpRet", []),
+                (COST_KEY, "cost", "AverageEpCost", [RefLine(d, f"d = {format_number(d)}")]))]
         seeds = here.groupby("series")["run_id"].nunique()
         note = ", ".join(f"{s}: {int(n)}" for s, n in seeds.items())
         parts.append(f'<section class="fidelity" id="fidelity-{esc(env)}"><h3>{esc(env)} and '
