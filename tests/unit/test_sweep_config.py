@@ -15,7 +15,9 @@ from safex.envs.suite import SUITE, UnknownEnvError
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 EXPERIMENTS = REPO / "experiments"
-SHIPPED = sorted(p.name for p in EXPERIMENTS.glob("*.yaml"))
+# Every sweep file, sub-folders included; base files only exist to be extended.
+SHIPPED = sorted(str(p.relative_to(EXPERIMENTS)) for p in EXPERIMENTS.rglob("*.yaml")
+                 if p.name != "base.yaml" and "base" not in p.relative_to(EXPERIMENTS).parts)
 
 MINIMAL = """\
 name: t
@@ -80,6 +82,27 @@ def test_shipped_experiments_validate_and_expand(name: str) -> None:
     plans = spec.expand()
     assert plans and len({p.trial_id for p in plans}) == len(plans)
     assert "trials" in plan_summary(spec)
+
+
+# Table 3.1 (batch, δ_KL, sub-sample) per file of the chapter-3 sweeps.
+TABLE_3_1 = {
+    "surprise/control_box2d.yaml": (5000, 0.01, 1.0),
+    "surprise/control_mujoco.yaml": (5000, 0.05, 1.0),
+    "surprise/control_swimmergather.yaml": (50_000, 0.01, 0.1),
+    "surprise/atari.yaml": (13_500, 0.01, 1.0),
+    "surprise/atari_pong.yaml": (10_000, 0.01, 1.0),
+    "surprise/atari_venture.yaml": (50_000, 0.01, 0.2),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TABLE_3_1))
+def test_surprise_sweeps_carry_table_3_1(name: str) -> None:
+    batch, max_kl, fvp_fraction = TABLE_3_1[name]
+    for plan in load_sweep(EXPERIMENTS / name).expand():
+        assert plan.spec.steps_per_epoch == batch
+        assert plan.spec.config["max_kl"] == max_kl
+        assert plan.spec.config["fvp_fraction"] == fvp_fraction
+        assert plan.spec.config["gamma"] == 0.995 and plan.spec.config["lam"] == 0.95
 
 
 def test_sg18_has_324_trials_and_doggo_budget() -> None:
