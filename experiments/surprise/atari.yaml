@@ -1,8 +1,8 @@
 # Fig. 3.4: Atari RAM, BankHeist and Freeway (Table 3.1: batch 13,500, rollouts up to
-# 5,000, δ_KL 0.01, sub-sample 1; §3.7.4: model (64, 64), replay 1,000,000, κ 0.01, |d| 5,000, α 0.01,
-# η₀ 0.005; Categorical policy and critic MLP (64, 32)). Pong (batch 10,000) and Venture
-# (50,000, sub-sample 0.2, κ 0.01, |d| 10,000, α 0.1) differ in batch: atari_pong.yaml and
-# atari_venture.yaml.
+# 5,000, δ_KL 0.01, sub-sample 1; §3.7.4: model (64, 64), replay 1,000,000, κ 0.01,
+# |d| 5,000, α 0.01, η₀ 0.005; Categorical policy and critic MLP (64, 32)). Pong (batch
+# 10,000) and Venture (50,000, sub-sample 0.2, κ 0.01, |d| 10,000, α 0.1) differ in batch:
+# atari_pong.yaml and atari_venture.yaml.
 extends: base.yaml
 name: surprise-atari
 algorithms:
