@@ -137,15 +137,16 @@ class Learner:
         boot_c = np.full((horizon, n), np.nan)
         last_context = None if context is None else context.reshape(horizon, n)[-1]
         boot_r[-1], boot_c[-1] = self._values(self._normalize(traj.last_obs), last_context)
-        keep, flat = traj.truncation_rows()
-        if flat.size and cfg.time_limit == "bootstrap":  # "terminal" never reads them
-            rows, cols = np.divmod(flat, n)
-            final_context = None if context is None else context[torch.as_tensor(flat)]
-            boot_r[rows, cols], boot_c[rows, cols] = self._values(
-                self._normalize(traj.final_obs[keep]), final_context)
         terminated, truncated = traj.terminated, traj.truncated
         if cfg.time_limit == "terminal":  # the time limit ends the task: no bootstrap
             terminated, truncated = terminated | truncated, np.zeros_like(truncated)
+        else:
+            keep, flat = traj.truncation_rows()
+            if flat.size:
+                rows, cols = np.divmod(flat, n)
+                final_context = None if context is None else context[torch.as_tensor(flat)]
+                boot_r[rows, cols], boot_c[rows, cols] = self._values(
+                    self._normalize(traj.final_obs[keep]), final_context)
         adv_r, ret_r = discounted_gae(rewards, v_r, boot_r, terminated, truncated,
                                       cfg.gamma, cfg.lam)
         adv_c, ret_c = discounted_gae(costs, v_c, boot_c, terminated, truncated,
