@@ -6,6 +6,10 @@ Both step the same pre-drawn uniform actions and time only ``step`` calls (reset
 between timed steps, every 1000 steps), in alternating pairs, because the machine is
 shared and noisy: a pair sees the same load.
 
+``--vector N`` then times safex's vector env of N bridged copies (what a rollout worker
+steps), resets included, with the copies stepped in turn and all at once (split-phase
+requests: every child gets its action before any reply is read), again in pairs.
+
     .venv/bin/python benchmarks/bridge_overhead.py --original-python .venv-orig/bin/python
 """
 
@@ -73,6 +77,25 @@ def bridged_sps(python: str, name: str, steps: int, seed: int) -> tuple[float, f
     return steps / spent, startup, round_trip
 
 
+def vector_sps(python: str, name: str, copies: int, steps: int, seed: int,
+               at_once: bool) -> float:
+    """Env steps/s of a vector env of `copies` bridged envs, resets included."""
+    from safex.envs.vector import SafexVectorEnv
+
+    os.environ["SAFEX_ORIGINAL_PYTHON"] = python
+    vec = SafexVectorEnv(f"original:{name}", copies, seed=seed)
+    try:
+        vec.split_phase = at_once
+        vec.reset()
+        actions = np.random.RandomState(seed).uniform(-1, 1, (steps, copies, 2))
+        t = time.perf_counter()
+        for a in actions:
+            vec.step(a)
+        return steps * copies / (time.perf_counter() - t)
+    finally:
+        vec.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--original-python", default=os.environ.get(
@@ -80,6 +103,10 @@ def main() -> None:
     parser.add_argument("--env", default="PointGoal1")
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--pairs", type=int, default=3)
+    parser.add_argument("--vector", type=int, default=0, metavar="N",
+                        help="also time a vector env of N bridged copies, in turn and at once")
+    parser.add_argument("--vector-steps", type=int, default=1500,
+                        help="vector steps per timing (1000 steps is one episode)")
     args = parser.parse_args()
     python = os.path.abspath(args.original_python)
     env_id = f"Safexp-{args.env}-v0"
@@ -101,6 +128,19 @@ def main() -> None:
           f"bridged {statistics.median(bridged):.0f} steps/s, bridged/native {ratio:.0%}, "
           f"overhead {overhead:.0f} us/step, empty round trip "
           f"{statistics.median(round_trips):.0f} us, startup {statistics.median(startups):.2f} s")
+    if args.vector:
+        in_turn, at_once = [], []
+        for pair in range(args.pairs):
+            in_turn.append(vector_sps(python, args.env, args.vector, args.vector_steps, pair,
+                                      at_once=False))
+            at_once.append(vector_sps(python, args.env, args.vector, args.vector_steps, pair,
+                                      at_once=True))
+            print(f"pair {pair}: vector x{args.vector} in turn {in_turn[-1]:7.0f} steps/s   "
+                  f"at once {at_once[-1]:7.0f} steps/s", flush=True)
+        speedup = statistics.median(b / a for a, b in zip(in_turn, at_once, strict=True))
+        print(f"vector env of {args.vector} bridged {args.env}, {args.vector_steps} steps, "
+              f"resets included, medians: in turn {statistics.median(in_turn):.0f} steps/s, "
+              f"at once {statistics.median(at_once):.0f} steps/s, speed-up {speedup:.2f}x")
 
 
 if __name__ == "__main__":

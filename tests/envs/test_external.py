@@ -37,6 +37,7 @@ from safex.envs.external import (
 from safex.envs.external_child import pack_frame, unpack_arrays
 from safex.envs.factory import env_family, make_env, resolve_env_id
 from safex.envs.suite import UnknownEnvError
+from safex.envs.vector import SafexVectorEnv
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 HERE_PYTHON = sys.executable  # safex's own interpreter: gymnasium 1.x, numpy 2.x
@@ -416,3 +417,99 @@ def test_step_timeout_kills_a_hung_child(crashy: ExternalEnv) -> None:
     with pytest.raises(ExternalEnvError, match=r"no reply within 0\.5 s"):
         crashy.step(3)
     assert time.monotonic() - t < 5 and pid is not None and _gone(pid)
+
+
+# --------------------------------------------------------------------------- vector env
+SLEEPY = '''
+"""A test env whose every step sleeps: concurrency shows in wall time, not CPU."""
+import time
+import numpy as np
+import gymnasium as gym
+
+class Sleepy(gym.Env):
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        if action == 1:
+            raise ValueError("bad action in the child")
+        time.sleep(0.4)
+        return np.ones(1, np.float32), 1.0, False, False, {}
+
+gym.register("Sleepy-v0", entry_point=Sleepy, disable_env_checker=True)
+'''
+
+
+def test_vector_env_of_bridged_copies_matches_the_same_env_in_process() -> None:
+    # Split-phase stepping (all children at once) must not change a single number: the
+    # same seeds through the bridge and in this process give the same episodes, resets
+    # included (CartPole ends often).
+    bridged = SafexVectorEnv(f"external:{HERE_PYTHON}:CartPole-v1", 3, seed=11)
+    local = SafexVectorEnv("CartPole-v1", 3, seed=11)
+    try:
+        assert bridged.split_phase and not local.split_phase
+        assert np.array_equal(bridged.reset()[0], local.reset()[0])
+        actions = np.random.default_rng(0).integers(0, 2, (300, 3))
+        ends = 0
+        for a in actions:
+            ob, rb, tb, ub, ib = bridged.step(a)
+            ol, rl, tl, ul, il = local.step(a)
+            assert np.array_equal(ob, ol) and np.array_equal(rb, rl)
+            assert np.array_equal(tb, tl) and np.array_equal(ub, ul)
+            assert np.array_equal(ib["final_obs"], il["final_obs"])
+            ends += int(tb.sum())
+        assert ends > 10
+    finally:
+        bridged.close()
+        local.close()
+
+
+@pytest.fixture
+def sleepy_vector(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+                  ) -> Iterator[SafexVectorEnv]:
+    (tmp_path / "sleepy_env.py").write_text(SLEEPY)
+    monkeypatch.setenv("SAFEX_EXTERNAL_PYTHONPATH", str(tmp_path))
+    vec = SafexVectorEnv(f"external:{HERE_PYTHON}:sleepy_env:Sleepy-v0", 4, seed=0)
+    vec.reset()
+    yield vec
+    vec.close()
+
+
+def test_vector_env_steps_bridged_children_at_the_same_time(
+        sleepy_vector: SafexVectorEnv) -> None:
+    # Each child sleeps 0.4 s a step: in turn, a vector step takes 1.6 s; at once, ~0.4 s.
+    sleepy_vector.step(np.zeros(4, dtype=np.int64))  # warm
+    start = time.monotonic()
+    _, rewards, _, _, _ = sleepy_vector.step(np.zeros(4, dtype=np.int64))
+    assert time.monotonic() - start < 1.2 and np.array_equal(rewards, np.ones(4))
+
+
+def test_vector_env_failure_in_one_child_leaves_the_others_in_step(
+        sleepy_vector: SafexVectorEnv) -> None:
+    with pytest.raises(ExternalEnvError, match=r"(?s)Sleepy-v0.*during step: ValueError"):
+        sleepy_vector.step(np.array([0, 1, 0, 0]))
+    # The replies of copies 2 and 3 were read and dropped: the next step is a fresh one.
+    obs, rewards, _, _, _ = sleepy_vector.step(np.zeros(4, dtype=np.int64))
+    assert np.array_equal(obs, np.ones((4, 1))) and np.array_equal(rewards, np.ones(4))
+
+
+def test_split_phase_misuse_is_an_error_not_a_desync() -> None:
+    env = make_env(f"external:{HERE_PYTHON}:CartPole-v1")
+    try:
+        env.reset(seed=0)
+        env.step_send(0)
+        with pytest.raises(RuntimeError, match="has not been received"):
+            env.step_send(0)
+        obs, *_ = env.step_receive()
+        with pytest.raises(RuntimeError, match="no request is waiting"):
+            env.step_receive()
+        env.step_send(1)
+        pid = env.pid
+        env.close()  # with a reply pending: the child is killed, not waited on
+        assert pid is not None and _gone(pid) and obs.shape == (4,)
+    finally:
+        env.close()

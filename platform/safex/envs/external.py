@@ -272,6 +272,7 @@ class ExternalEnv(gym.Env):
         self._stderr_tail: collections.deque[str] = collections.deque(maxlen=STDERR_TAIL_LINES)
         self._dead: str | None = None
         self._needs_reset = True
+        self._pending: tuple[str, float | None, float | None] | None = None
         self._start(env_vars or {})
         self._closed = False
         _LIVE.add(self)
@@ -293,20 +294,45 @@ class ExternalEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        self.reset_send(seed=seed, options=options)
+        return self.reset_receive()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.step_send(action)
+        return self.step_receive()
+
+    # Split-phase calls: send to every child first, then collect, and the children run at
+    # the same time (the vector env does this; with one call at a time they take turns).
+    def reset_send(self, *, seed: int | None = None,
+                   options: dict[str, Any] | None = None) -> None:
+        """First half of `reset`: the request goes out, `reset_receive` takes the reply."""
         super().reset(seed=seed)
-        header, arrays = self._request({"cmd": "reset", "seed": seed, "options": options})
+        self._send({"cmd": "reset", "seed": seed, "options": options})
+
+    def reset_receive(self) -> tuple[np.ndarray, dict[str, Any]]:
+        header, arrays = self._receive()
         self._needs_reset = False
         return self._obs(arrays[0]), _safex_info(header["info"])
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step_send(self, action: Any) -> None:
+        """First half of `step`: the action goes out, `step_receive` takes the reply."""
         if self._needs_reset:
             raise RuntimeError(f"{self.env_id}: call reset() before step() (and after an "
                                "episode ends)")
-        header, arrays = self._request({"cmd": "step"}, [self._action(action)])
+        self._send({"cmd": "step"}, [self._action(action)])
+
+    def step_receive(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        header, arrays = self._receive()
         terminated, truncated = bool(header["terminated"]), bool(header["truncated"])
         self._needs_reset = terminated or truncated
         return (self._obs(arrays[0]), float(header["reward"]), terminated, truncated,
                 _safex_info(header["info"]))
+
+    def discard_reply(self) -> None:
+        """Read and drop a pending reply (after a sibling failed mid-batch); never raises."""
+        if self._pending is not None:
+            with contextlib.suppress(ExternalEnvError):
+                self._receive()
 
     def remote_attr(self, name: str) -> Any:
         """An attribute of the child's unwrapped env (``robot_pos``, ``hazards_pos``, ...).
@@ -330,7 +356,10 @@ class ExternalEnv(gym.Env):
         proc = self._proc
         if proc is None:
             return
-        if self._dead is None and proc.poll() is None:
+        if self._pending is not None:  # mid-request: its reply would never be read
+            self._pending = None
+            self._kill_group(proc)
+        elif self._dead is None and proc.poll() is None:
             with contextlib.suppress(Exception):
                 self._request({"cmd": "close"}, timeout=5.0, during="close")
         try:
@@ -400,15 +429,38 @@ class ExternalEnv(gym.Env):
         *, timeout: float | None = None, during: str | None = None,
     ) -> tuple[dict[str, Any], list[np.ndarray]]:
         """Send one request and return the reply; raises ExternalEnvError on any failure."""
+        self._send(header, arrays, timeout=timeout, during=during)
+        return self._receive()
+
+    def _send(
+        self, header: dict[str, Any], arrays: list[np.ndarray] | tuple[()] = (),
+        *, timeout: float | None = None, during: str | None = None,
+    ) -> None:
+        """Write one request; its reply is then pending until `_receive`. The timeout runs
+        from here."""
         during = during or header["cmd"]
         if self._dead is not None:
             raise ExternalEnvError(self._dead)
         if self._closed and during != "close":
             raise ExternalEnvError(f"{self.env_id}: the env is closed")
+        if self._pending is not None:
+            raise RuntimeError(f"{self.env_id}: the reply to {self._pending[0]} has not been "
+                               f"received yet")
         timeout = self.step_timeout if timeout is None else timeout
         deadline = None if timeout is None else time.monotonic() + timeout
         try:
             _write_all(self._in_fd, pack_frame(header, arrays))
+        except OSError as exc:
+            raise self._died(during, exc) from None
+        self._pending = (during, timeout, deadline)
+
+    def _receive(self) -> tuple[dict[str, Any], list[np.ndarray]]:
+        """Read the pending request's reply; raises ExternalEnvError on any failure."""
+        if self._pending is None:
+            raise RuntimeError(f"{self.env_id}: no request is waiting for a reply")
+        during, timeout, deadline = self._pending
+        self._pending = None
+        try:
             prefix = self._read_exact(PREFIX.size, deadline)
             head_len, body_len = PREFIX.unpack(prefix)
             payload = self._read_exact(head_len + body_len, deadline)

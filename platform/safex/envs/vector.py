@@ -38,7 +38,8 @@ def env_shape(observation_space: gym.Space, action_space: gym.Space, env_id: str
 
 
 class SafexVectorEnv(VectorEnv):
-    """`num_envs` copies of one env (any family, see `safex.envs.factory`), stepped in turn.
+    """`num_envs` copies of one env (any family, see `safex.envs.factory`), stepped in turn
+    (bridged copies, which live in their own processes, all at once: see `_concurrently`).
 
     `step` returns batched `(obs, reward, terminated, truncated, info)`; `info` holds
     `cost` (0 for envs without a constraint), `goal_met`, one array per `cost_<kind>` of a
@@ -72,6 +73,10 @@ class SafexVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._cost_keys = ["cost", *(f"cost_{k}" for k in self._info_kinds())]
+        # Envs in other processes (the bridge) are stepped all at once, then collected
+        # (public so that a benchmark can set it False and step them in turn).
+        self.split_phase = num_envs > 1 and all(
+            hasattr(env, "step_send") and hasattr(env, "reset_send") for env in self.envs)
         self._seed = seed
         self._ep_ret = np.zeros(num_envs)
         self._ep_cost = np.zeros(num_envs)
@@ -100,8 +105,7 @@ class SafexVectorEnv(VectorEnv):
                 raise ValueError(f"need {self.num_envs} seeds, got {len(seed)}")
             seeds = list(seed)
         self._seed = None  # later resets continue each env's own stream
-        obs = np.stack([self._flat(env.reset(seed=s)[0])
-                        for env, s in zip(self.envs, seeds, strict=True)])
+        obs = np.stack([self._flat(o) for o in self._reset_envs(range(self.num_envs), seeds)])
         self._ep_ret[:] = 0.0
         self._ep_cost[:] = 0.0
         self._ep_len[:] = 0
@@ -127,9 +131,9 @@ class SafexVectorEnv(VectorEnv):
         costs = {k: np.zeros(n) for k in self._cost_keys}
         goal_met = np.zeros(n, dtype=bool)
         unstable = np.zeros(n, dtype=bool)
-        discrete, flat = self._discrete, self._flatten
-        for i, env in enumerate(self.envs):
-            o, r, term, trunc, info = env.step(int(actions[i]) if discrete else actions[i])
+        flat = self._flatten
+        ended = []
+        for i, (o, r, term, trunc, info) in enumerate(self._step_envs(actions)):
             if flat:
                 o = self._flat(o)
             rewards[i], terminated[i], truncated[i] = r, term, trunc
@@ -139,10 +143,10 @@ class SafexVectorEnv(VectorEnv):
             unstable[i] = info.get("physics_unstable", False)
             if term or trunc:
                 final_obs[i] = o
-                o, _ = env.reset()
-                if flat:
-                    o = self._flat(o)
+                ended.append(i)
             obs[i] = o
+        for i, o in zip(ended, self._reset_envs(ended, [None] * len(ended)), strict=True):
+            obs[i] = self._flat(o) if flat else o
         self._ep_ret += rewards
         self._ep_cost += costs["cost"]
         self._ep_len += 1
@@ -158,6 +162,39 @@ class SafexVectorEnv(VectorEnv):
             self._ep_cost[done] = 0.0
             self._ep_len[done] = 0
         return obs, rewards, terminated, truncated, info_out
+
+    def _step_envs(self, actions: np.ndarray) -> list[tuple[Any, ...]]:
+        """Every copy's step 5-tuple, in order."""
+        discrete = self._discrete
+        acts = [int(a) if discrete else a for a in actions]
+        if not self.split_phase:
+            return [env.step(a) for env, a in zip(self.envs, acts, strict=True)]
+        return self._concurrently(range(self.num_envs),
+                                  lambda env, k: env.step_send(acts[k]),
+                                  lambda env: env.step_receive())
+
+    def _reset_envs(self, indices: Any, seeds: list[int | None]) -> list[Any]:
+        """The first observations of the copies at `indices`, reset with `seeds`."""
+        if not self.split_phase:
+            return [self.envs[i].reset(seed=s)[0] for i, s in zip(indices, seeds, strict=True)]
+        return [o for o, _ in self._concurrently(
+            indices, lambda env, k: env.reset_send(seed=seeds[k]),
+            lambda env: env.reset_receive())]
+
+    def _concurrently(self, indices: Any, send: Any, receive: Any) -> list[Any]:
+        """`send(env, k)` to the k-th copy of `indices`, then `receive(env)` from each in
+        order: bridged children then work at the same time. After a failure the replies
+        still pending are read and dropped, so every child is left between requests."""
+        sent = []
+        try:
+            for k, i in enumerate(indices):
+                send(self.envs[i], k)
+                sent.append(self.envs[i])
+            return [receive(env) for env in sent]
+        except BaseException:
+            for env in sent:
+                env.discard_reply()
+            raise
 
     @staticmethod
     def _flat(obs: Any) -> np.ndarray:
