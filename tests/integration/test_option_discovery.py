@@ -139,6 +139,43 @@ def test_the_decoder_chooses_among_the_contexts_in_use(algo: str) -> None:
             np.testing.assert_allclose(rewards[0][e.start:e.stop, e.column], want, rtol=1e-6)
 
 
+@pytest.mark.parametrize("algo", ["valor", "vic", "diayn"])
+def test_the_decoder_reads_inputs_standardised_by_what_it_was_fitted_on(algo: str) -> None:
+    # decoder_input_norm: after one update the statistics are exactly those of the batch's
+    # decoder inputs (VALOR's deltas, VIC's final states, DIAYN's states), and the next
+    # scoring feeds the decoder (x − mean) / std, not x.
+    worker, learner, chunk = _sample(algo, curriculum=False, decoder_input_norm=True)
+    episodes = complete_episodes(chunk)
+    raw = {"valor": lambda: np.concatenate([valor_deltas(e.states) for e in episodes]),
+           "vic": lambda: np.stack([e.states[-1] for e in episodes]),
+           "diayn": lambda: np.concatenate([e.states for e in episodes])}[algo]().astype(float)
+    learner.update([chunk])
+    norm = learner.algorithm.decoder_norm
+    assert norm.count == len(raw)
+    np.testing.assert_allclose(norm.mean, raw.mean(0), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(norm.var, raw.var(0), rtol=1e-9)
+    assert raw.std(0).max() < 0.2  # the point task's raw inputs are small: the reason
+    stats = learner.algorithm.transform([chunk], [chunk.rewards.astype(np.float64)],
+                                        [chunk.costs.astype(np.float64)])
+    scaled = (raw - raw.mean(0)) / np.sqrt(raw.var(0) + 1e-8)
+    decoder = learner.algorithm.decoder
+    contexts = torch.as_tensor([e.context for e in episodes])
+    with torch.no_grad():
+        if algo == "valor":
+            x = torch.as_tensor(scaled.reshape(len(episodes), 10, 2), dtype=torch.float32)
+        elif algo == "vic":
+            x = torch.as_tensor(scaled, dtype=torch.float32)
+        else:
+            x = torch.as_tensor(scaled[:len(episodes[0].states)], dtype=torch.float32)
+            contexts = torch.full((len(x),), episodes[0].context)
+        logp = torch.log_softmax(decoder(x), -1)[torch.arange(len(x)), contexts]
+        if algo == "diayn":
+            per_state = learner.algorithm._state_log_probs(episodes[0])
+            assert float(logp.mean()) == pytest.approx(float(per_state.mean()), rel=1e-5)
+    if algo != "diayn":
+        assert stats["options/log_p"] == pytest.approx(float(logp.mean()), rel=1e-5)
+
+
 def test_unfinished_episodes_are_refused_with_a_clear_error() -> None:
     worker = RolloutWorker(POINT, num_envs=2, seed=0)
     learner = Learner("valor", worker.shape, seed=0, config=TINY)

@@ -31,6 +31,7 @@ from safex.algorithms.options.config import OptionConfig
 from safex.algorithms.options.curriculum import THRESHOLD, grow
 from safex.algorithms.options.decoders import MLPDecoder, SequenceDecoder
 from safex.algorithms.options.episodes import Episode, complete_episodes, valor_deltas
+from safex.core.normalizer import RunningMeanStd
 from safex.core.types import Trajectory
 from safex.models.actor_critic import ActorCritic
 
@@ -51,6 +52,8 @@ class _OptionDiscovery(AlgorithmBase):
                 SequenceDecoder(obs_dim, k_max, config.decoder_cells) if self.kind == "valor"
                 else MLPDecoder(obs_dim, k_max, config.decoder_hidden))
         self.decoder_opt = torch.optim.Adam(self.decoder.parameters(), lr=config.decoder_lr)
+        # Statistics of the decoder's inputs (`decoder_input_norm`); exact, no prior count.
+        self.decoder_norm = RunningMeanStd(obs_dim, epsilon=1e-8)
         self.pi_opt = torch.optim.Adam(models.actor.parameters(), lr=config.pi_lr)
         self.critics = CriticFitter(models, config)
         self.generator = torch.Generator().manual_seed(int(seed))
@@ -64,15 +67,25 @@ class _OptionDiscovery(AlgorithmBase):
         return {"num_contexts": int(min(self.k, self.config.num_contexts))}
 
     # ------------------------------------------------------------ decoder
-    def _decoder_logits(self, episodes: Sequence[Episode]) -> Tensor:
-        """Logits of P_D(·|τ) per episode (VALOR: the trajectory; VIC: its final state)
-        over the batch's K contexts in use."""
+    def _decoder_inputs(self, episodes: Sequence[Episode]) -> np.ndarray:
+        """What the decoder reads, raw: VALOR (E, N − 1, D) deltas, VIC (E, D) final states,
+        DIAYN (ΣT + 1, D) states."""
         if self.kind == "valor":
-            x = torch.as_tensor(np.stack([valor_deltas(e.states, self.config.decoder_points)
-                                          for e in episodes]), dtype=torch.float32)
-        else:
-            x = torch.as_tensor(np.stack([e.states[-1] for e in episodes]), dtype=torch.float32)
-        return self.decoder(x)[:, :self._k_batch]
+            return np.stack([valor_deltas(e.states, self.config.decoder_points)
+                             for e in episodes])
+        if self.kind == "vic":
+            return np.stack([e.states[-1] for e in episodes])
+        return np.concatenate([e.states for e in episodes])
+
+    def _decode(self, raw: np.ndarray) -> Tensor:
+        """Logits over the batch's K contexts in use, inputs standardised if configured."""
+        if self.config.decoder_input_norm:
+            raw = self.decoder_norm.normalize(raw)
+        return self.decoder(torch.as_tensor(raw, dtype=torch.float32))[..., :self._k_batch]
+
+    def _decoder_logits(self, episodes: Sequence[Episode]) -> Tensor:
+        """Logits of P_D(·|τ) per episode (VALOR: the trajectory; VIC: its final state)."""
+        return self._decode(self._decoder_inputs(episodes))
 
     @staticmethod
     def _true_log_probs(logits: Tensor, contexts: Tensor) -> Tensor:
@@ -85,8 +98,7 @@ class _OptionDiscovery(AlgorithmBase):
 
     def _state_logits(self, episode: Episode) -> Tensor:
         """DIAYN's per-state logits over the batch's K contexts in use."""
-        states = torch.as_tensor(episode.states, dtype=torch.float32)
-        return self.decoder(states)[:, :self._k_batch]
+        return self._decode(episode.states)
 
     def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
                   costs: list[np.ndarray]) -> dict[str, float]:
@@ -177,17 +189,19 @@ class _OptionDiscovery(AlgorithmBase):
         stats = self.critics.fit(batch, self.generator)
         episodes = [e for _, e in self._episodes]
         contexts = torch.as_tensor([e.context for e in episodes])
+        raw = self._decoder_inputs(episodes)
+        # The statistics take this batch in before the decoder fits it, so the decoder is
+        # fitted on the scale it will score the next batch with.
+        self.decoder_norm.update(raw.reshape(-1, raw.shape[-1]))
         loss = torch.zeros(())
         for _ in range(self.config.decoder_steps):
+            logits = self._decode(raw)
             if self.kind == "diayn":
-                states = torch.as_tensor(np.concatenate([e.states for e in episodes]),
-                                         dtype=torch.float32)
                 labels = torch.as_tensor(np.concatenate(
                     [np.full(len(e.states), e.context) for e in episodes]))
-                logits = self.decoder(states)[:, :self._k_batch]
                 loss = torch.nn.functional.cross_entropy(logits, labels)
             else:
-                loss = -self._true_log_probs(self._decoder_logits(episodes), contexts).mean()
+                loss = -self._true_log_probs(logits, contexts).mean()
             check_finite(f"{self.kind} decoder", {"decoder_loss": float(loss.detach())})
             self.decoder_opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -202,6 +216,7 @@ class _OptionDiscovery(AlgorithmBase):
             "decoder": self.decoder.state_dict(), "decoder_opt": self.decoder_opt.state_dict(),
             "pi_opt": self.pi_opt.state_dict(), "critics": self.critics.state_dict(),
             "generator": self.generator.get_state(), "k": self.k,
+            "decoder_norm": self.decoder_norm.state_dict(),
             "auxiliaries": self.auxiliary_state()})
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -211,6 +226,8 @@ class _OptionDiscovery(AlgorithmBase):
         self.critics.load_state_dict(state["critics"])
         self.generator.set_state(state["generator"])
         self.k = int(state["k"])
+        if "decoder_norm" in state:  # checkpoints from before decoder_input_norm lack it
+            self.decoder_norm.load_state_dict(state["decoder_norm"])
         self.load_auxiliary_state(state.get("auxiliaries", {}))
 
 

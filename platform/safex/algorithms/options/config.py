@@ -58,6 +58,13 @@ class OptionConfig(AlgoConfig):
     thesis; 10 measured (benchmarks/README, issue 17): with 1 the point task's curriculum sat
     at K = 2 for 2,363 iterations, with 10 it reached K = 40 in 941."""
 
+    decoder_input_norm: bool = False
+    """Standardise what the decoder reads (VALOR's deltas, VIC's and DIAYN's states) by the
+    running mean and std of every input it has been fitted on. Not in the thesis. Why it
+    matters: the point task's deltas are ~0.02 wide, and Adam at 10⁻³ moves each input
+    weight by at most ~10⁻³ a step, so a decoder on raw deltas needs thousands of steps
+    before its inputs move its LSTM at all."""
+
     extrinsic_advantage: Literal["always", "when_rewarded"] = "always"
     """VALOR, VIC: "always" adds normalize(G_t − V(s_t, c)) as §4.8.1 writes it;
     "when_rewarded" leaves it out of a batch whose extrinsic rewards are all zero (the option
