@@ -74,7 +74,7 @@ bench-original: $(STAMP) $(ORIG_VENV)/.installed
 	$(BIN)/python benchmarks/vs_original_safety_gym.py --original-python $(abspath $(ORIG_VENV))/bin/python $(if $(QUICK),--quick)
 
 # Learning fidelity: experiments/fidelity_learning.yaml (ppo, ppo_lagrangian x PointGoal1,
-# PointButton1 x both suites x 2 seeds, 1M steps; ~6 h on 2 cores), then the verdict table.
+# PointButton1 x both suites x 2 seeds, 1M steps; ~4 h on 2 cores), then the verdict table.
 bench-original-learning: $(STAMP) $(ORIG_VENV)/.installed
 	SAFEX_ORIGINAL_PYTHON=$(abspath $(ORIG_VENV))/bin/python $(BIN)/python benchmarks/learning_vs_original.py --submit --out benchmarks/results/learning_vs_original.json
 
