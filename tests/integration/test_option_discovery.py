@@ -144,7 +144,7 @@ def test_the_decoder_reads_inputs_standardised_by_what_it_was_fitted_on(algo: st
     # decoder_input_norm: after one update the statistics are exactly those of the batch's
     # decoder inputs (VALOR's deltas, VIC's final states, DIAYN's states), and the next
     # scoring feeds the decoder (x − mean) / std, not x.
-    worker, learner, chunk = _sample(algo, curriculum=False, decoder_input_norm=True)
+    _, learner, chunk = _sample(algo, curriculum=False, decoder_input_norm=True)
     episodes = complete_episodes(chunk)
     raw = {"valor": lambda: np.concatenate([valor_deltas(e.states) for e in episodes]),
            "vic": lambda: np.stack([e.states[-1] for e in episodes]),
