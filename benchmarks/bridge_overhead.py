@@ -82,8 +82,7 @@ def vector_sps(python: str, name: str, copies: int, steps: int, seed: int,
     """Env steps/s of a vector env of `copies` bridged envs, resets included."""
     from safex.envs.vector import SafexVectorEnv
 
-    os.environ["SAFEX_ORIGINAL_PYTHON"] = python
-    vec = SafexVectorEnv(f"original:{name}", copies, seed=seed)
+    vec = SafexVectorEnv(f"original:{name}", copies, seed=seed, env_kwargs={"python": python})
     try:
         vec.split_phase = at_once
         vec.reset()
