@@ -34,10 +34,11 @@ from safex.envs.external import (
     make_external_env,
     parse_external_id,
 )
-from safex.envs.external_child import pack_frame, unpack_arrays
+from safex.envs.external_child import legacy_engine_seed, pack_frame, unpack_arrays
 from safex.envs.factory import env_family, make_env, resolve_env_id
 from safex.envs.suite import UnknownEnvError
 from safex.envs.vector import SafexVectorEnv
+from safex.eval.episodes import EVAL_SEED_BASE
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 HERE_PYTHON = sys.executable  # safex's own interpreter: gymnasium 1.x, numpy 2.x
@@ -195,6 +196,28 @@ def test_original_seeding(point_goal: ExternalEnv) -> None:
         point_goal.reset(seed=5)
         runs.append([point_goal.step(act)[0] for act in actions])
     assert np.array_equal(np.array(runs[0]), np.array(runs[1]))
+
+
+def test_original_takes_safex_held_out_seeds(point_goal: ExternalEnv) -> None:
+    """Evaluation layouts start at 2**32, past the Engine's legacy RandomState range."""
+    first, _ = point_goal.reset(seed=EVAL_SEED_BASE)
+    again, _ = point_goal.reset(seed=EVAL_SEED_BASE)
+    other, _ = point_goal.reset(seed=EVAL_SEED_BASE + 1)
+    for _ in range(3):  # the Engine adds one per reset from its last seed
+        point_goal.reset()
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+
+
+def test_legacy_engine_seed_keeps_training_seeds_and_folds_the_rest() -> None:
+    for seed in (0, 7, 2**31, 2**32 - 2**20 - 1):
+        assert legacy_engine_seed(seed) == seed
+    held_out = [legacy_engine_seed(EVAL_SEED_BASE + i) for i in range(1000)]
+    assert len(set(held_out)) == 1000
+    assert all(0 <= s < 2**32 - 2**20 for s in held_out)
+    assert held_out == [legacy_engine_seed(EVAL_SEED_BASE + i) for i in range(1000)]
+    assert legacy_engine_seed(2**32 - 1) < 2**32 - 2**20
+    with pytest.raises(ValueError, match="non-negative"):
+        legacy_engine_seed(-1)
 
 
 def test_original_step_info(point_goal: ExternalEnv) -> None:

@@ -167,6 +167,29 @@ def describe_space(space: Any) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- the env
+# The original Engine seeds numpy's legacy RandomState with its seed plus the number of
+# resets, which accepts only [0, 2**32); this many resets per seed stay inside it.
+_ENGINE_RESET_ROOM = 2**20
+_ENGINE_SEED_END = 2**32 - _ENGINE_RESET_ROOM
+
+
+def legacy_engine_seed(seed: int) -> int:
+    """A seed the original Safety Gym Engine can take for `seed`.
+
+    safex's held-out evaluation layouts start at 2**32 (training draws 32-bit seeds), and the
+    Engine adds one per reset, so both can leave its range. Seeds below the end of the
+    room pass unchanged; the others are hashed into it by `SeedSequence`, which keeps
+    distinct seeds apart (a clash with a training draw has a chance of about one in 2**32
+    per pair) and is the same in every numpy since 1.17.
+    """
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    if seed < _ENGINE_SEED_END:
+        return seed
+    state = np.random.SeedSequence(seed).generate_state(2, np.uint32)
+    return int((int(state[0]) << 32 | int(state[1])) % _ENGINE_SEED_END)
+
+
 def _version_tuple(text: str) -> tuple[int, ...]:
     parts = []
     for piece in text.split(".")[:2]:
@@ -235,6 +258,8 @@ class Served:
 
     def reset(self, request: dict[str, Any]) -> tuple[dict[str, Any], list[np.ndarray]]:
         seed = request.get("seed")
+        if seed is not None and self.safety_gym:
+            seed = legacy_engine_seed(int(seed))
         if seed is not None:
             self.env.action_space.seed(seed)
         if self.new_api:
