@@ -18,7 +18,12 @@ import torch
 
 from safex.core.types import EnvShape
 from safex.envs.factory import make_env
-from safex.eval.episodes import EVAL_SEED_BASE, evaluate_policy, summarize_episodes
+from safex.eval.episodes import (
+    EVAL_SEED_BASE,
+    evaluate_policy,
+    parallel_limit,
+    summarize_episodes,
+)
 from safex.eval.video import VideoSettings, border_width
 from safex.learners.learner import Learner
 
@@ -91,6 +96,41 @@ def test_stochastic_mode_samples_reproducibly() -> None:
     sto = evaluate_policy(ENV, state, 2, deterministic=False)
     assert sto == evaluate_policy(ENV, state, 2, deterministic=False)
     assert [e.ret for e in sto] != [e.ret for e in det]
+
+
+def test_batched_episodes_are_the_episodes_run_at_once(state: dict[str, Any],
+                                                      tmp_path: pathlib.Path) -> None:
+    """A cap on the copies stepped at once changes no deterministic number; films and
+    wrappers keep the episode's index in the whole evaluation."""
+    wrapped: list[int] = []
+
+    def wrapper(i: int, env: Any) -> Any:
+        wrapped.append(i)
+        return env
+
+    video = VideoSettings(width=32, height=32, max_frames=5, fps=20)
+    batched = evaluate_policy(ENV, state, 5, max_parallel=2, video=video, video_episodes=[3],
+                              video_dir=tmp_path, env_wrapper=wrapper)
+    assert wrapped == [0, 1, 2, 3, 4]
+    rec = batched[3].recording
+    assert rec is not None and rec.path == tmp_path / "episode-3.mp4" and rec.frames == 5
+    assert [e.recording for i, e in enumerate(batched) if i != 3] == [None] * 4
+    assert [e.seed for e in batched] == [EVAL_SEED_BASE + i for i in range(5)]
+    assert batched == evaluate_policy(ENV, state, 5)
+    noisy = straight_state()
+    noisy["models"]["actor.log_std"] = torch.full((2,), 0.0)
+    # Each batch samples from a generator seeded by its own first seed.
+    seeds = [EVAL_SEED_BASE + i for i in range(4)]
+    sto = evaluate_policy(ENV, noisy, 4, seeds, deterministic=False, max_parallel=2)
+    assert sto[2:] == evaluate_policy(ENV, noisy, 2, seeds[2:], deterministic=False)
+    with pytest.raises(ValueError, match="max_parallel must be at least 1"):
+        evaluate_policy(ENV, state, 1, max_parallel=0)
+
+
+def test_bridged_envs_run_fewer_episodes_at_once() -> None:
+    assert parallel_limit("original:PointGoal1") < parallel_limit("PointGoal1")
+    assert parallel_limit("external:/usr/bin/python3:CartPole-v1") == parallel_limit(
+        "original:PointGoal1")
 
 
 def test_filmed_episode_marks_exactly_the_cost_frames(state: dict[str, Any],

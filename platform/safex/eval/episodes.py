@@ -41,6 +41,8 @@ from safex.eval.video import EpisodeRecorder, Recording, VideoSettings
 from safex.models import ModelSpec, build_models
 
 EVAL_SEED_BASE = 2**32
+EVAL_PARALLEL = 64  # safex envs stepped at once by an evaluation
+EXTERNAL_EVAL_PARALLEL = 16  # bridged ones: each a child interpreter (~300 MB for the original)
 
 
 def eval_seeds(episodes: int, start: int = EVAL_SEED_BASE) -> list[int]:
@@ -166,9 +168,9 @@ class _Film:
     """Recorders of the filmed episodes, fed after every vector step."""
 
     def __init__(self, envs: SafexVectorEnv, video: VideoSettings, indices: Sequence[int],
-                 directory: pathlib.Path) -> None:
+                 directory: pathlib.Path, first: int = 0) -> None:
         self.envs, self.video = envs, video
-        self.recorders = {i: EpisodeRecorder(directory / f"episode-{i}.mp4", video)
+        self.recorders = {i: EpisodeRecorder(directory / f"episode-{first + i}.mp4", video)
                           for i in indices}
         for i, recorder in self.recorders.items():  # the first state, before any step
             recorder.add(_fit(envs.envs[i].render(), video), 0, 0.0, 0.0, False)
@@ -199,7 +201,8 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
                     video: VideoSettings | None = None, video_episodes: Sequence[int] = (0,),
                     video_dir: str | pathlib.Path | None = None,
                     contexts: Sequence[int] | None = None,
-                    env_wrapper: EnvWrapper | None = None) -> list[EvalEpisode]:
+                    env_wrapper: EnvWrapper | None = None,
+                    max_parallel: int | None = None) -> list[EvalEpisode]:
     """Run `episodes` full episodes (one per seed, in parallel) of the policy.
 
     `deterministic` (the default) takes the Gaussian's mean, the Categorical's most likely
@@ -210,6 +213,9 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
     or outside the K it trained on, is a ValueError. With `video`, the episodes at
     `video_episodes` (indices into `seeds`) are filmed into `video_dir/episode-I.mp4`.
     `env_wrapper(i, env)` wraps the env copy of episode i before the first reset.
+    At most `max_parallel` episodes are stepped at once (default `parallel_limit(env)`):
+    every copy is an env in memory, and a bridged one a whole interpreter. Each batch
+    samples from its own generator, seeded by its first seed.
     """
     if episodes < 1:
         raise ValueError(f"evaluation needs at least one episode, got {episodes}")
@@ -232,15 +238,41 @@ def evaluate_policy(env: str, learner_state: Mapping[str, Any], episodes: int,
                              f"[0, {n - 1}] of the {n} evaluation episodes")
         if video_dir is None:
             raise ValueError("video_dir is required with video")
+    limit = parallel_limit(env) if max_parallel is None else int(max_parallel)
+    if limit < 1:
+        raise ValueError(f"max_parallel must be at least 1, got {max_parallel}")
     actor, spec, normalizer = load_actor(learner_state)
-    envs = SafexVectorEnv(env, n, env_kwargs=render_kwargs(env, video) if video else None)
+    filmed = sorted(set(video_episodes)) if video is not None else []
+    done: list[EvalEpisode] = []
+    for lo in range(0, n, limit):
+        hi = min(n, lo + limit)
+        done += _batch(env, actor, spec, normalizer, seeds[lo:hi], lo, deterministic,
+                       contexts[lo:hi] if contexts is not None else None, video,
+                       [i for i in filmed if lo <= i < hi], video_dir, env_wrapper)
+    return done
+
+
+def parallel_limit(env: str) -> int:
+    """How many evaluation episodes of `env` run at once by default."""
+    return EXTERNAL_EVAL_PARALLEL if env_family(env) == "external" else EVAL_PARALLEL
+
+
+def _batch(env: str, actor: Any, spec: ModelSpec, normalizer: RunningMeanStd | None,
+           seeds: list[int], first: int, deterministic: bool, contexts: list[int] | None,
+           video: VideoSettings | None, filmed: list[int],
+           video_dir: str | pathlib.Path | None,
+           env_wrapper: EnvWrapper | None) -> list[EvalEpisode]:
+    """Episodes `first`.. of an evaluation, all at once (their indices are global ones)."""
+    envs = SafexVectorEnv(env, len(seeds),
+                          env_kwargs=render_kwargs(env, video) if video else None)
     film = None
     try:
         if env_wrapper is not None:
-            envs.envs = [env_wrapper(i, e) for i, e in enumerate(envs.envs)]
+            envs.envs = [env_wrapper(first + i, e) for i, e in enumerate(envs.envs)]
         obs, _ = envs.reset(seed=[int(s) for s in seeds])
-        if video is not None:
-            film = _Film(envs, video, sorted(set(video_episodes)), pathlib.Path(video_dir))
+        if video is not None and filmed:
+            film = _Film(envs, video, [i - first for i in filmed], pathlib.Path(video_dir),
+                         first)
         return _loop(envs, actor, spec, normalizer, seeds, deterministic, obs, film, contexts)
     except BaseException:
         if film is not None:
