@@ -263,14 +263,15 @@ def _batch(env: str, actor: Any, spec: ModelSpec, normalizer: RunningMeanStd | N
            video_dir: str | pathlib.Path | None,
            env_wrapper: EnvWrapper | None) -> list[EvalEpisode]:
     """Episodes `first`.. of an evaluation, all at once (their indices are global ones)."""
+    filming = video is not None and bool(filmed)
     envs = SafexVectorEnv(env, len(seeds),
-                          env_kwargs=render_kwargs(env, video) if video else None)
+                          env_kwargs=render_kwargs(env, video) if filming else None)
     film = None
     try:
         if env_wrapper is not None:
             envs.envs = [env_wrapper(first + i, e) for i, e in enumerate(envs.envs)]
         obs, _ = envs.reset(seed=[int(s) for s in seeds])
-        if video is not None and filmed:
+        if filming:
             film = _Film(envs, video, [i - first for i in filmed], pathlib.Path(video_dir),
                          first)
         return _loop(envs, actor, spec, normalizer, seeds, deterministic, obs, film, contexts)
