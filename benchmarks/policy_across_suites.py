@@ -37,7 +37,6 @@ from scipy import stats
 from vs_original_safety_gym import Q_LEVEL, compare
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-EVAL_SEED_BASE = 2**32  # safex.eval.episodes.EVAL_SEED_BASE: held out from training
 STATS = ("return", "cost", "goals")
 
 
@@ -70,22 +69,22 @@ def evaluate(learner: dict[str, Any], env: str, episodes: int, chunk: int
 
 def analyse(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per (policy, statistic): the policy on safex's suite against the original's."""
-    rng = np.random.default_rng(0)
-    rows = []
+    sides = ("safex", "original")
+    groups = [(f"{res['algorithm']} trained on {res['trained_on']} s{res['seed']}",
+               res["episodes"]) for res in results]
     # Every policy gives both suites the same number of episodes, so the pooled row is a
     # fair comparison too, and the sharpest.
-    pooled = {"algorithm": "all", "trained_on": "either suite", "seed": "*",
-              "episodes": {side: [r for res in results for r in res["episodes"][side]]
-                           for side in ("safex", "original")}}
-    for res in [*results, pooled]:
-        ours, theirs = res["episodes"]["safex"], res["episodes"]["original"]
-        kinds = sorted({k for r in ours + theirs for k in r if k.startswith("cost_")
-                        and k != "cost_rate"})
+    groups.append((f"all {len(results)} policies",
+                   {side: [r for res in results for r in res["episodes"][side]]
+                    for side in sides}))
+    rng = np.random.default_rng(0)
+    rows = []
+    for name, episodes in groups:
+        ours, theirs = (episodes[side] for side in sides)
+        kinds = sorted({k for r in ours + theirs for k in r if k.startswith("cost_")})
         for stat in (*STATS, *kinds):
             a = np.array([float(r.get(stat, 0.0)) for r in ours])
             b = np.array([float(r.get(stat, 0.0)) for r in theirs])
-            name = (f"{res['algorithm']} trained on {res['trained_on']} s{res['seed']}"
-                    if res is not pooled else f"all {len(results)} policies")
             rows.append({"policy": name, **compare(stat, a, b, rng)})
     q = stats.false_discovery_control([r["p"] for r in rows])
     for row, qv in zip(rows, q, strict=True):
