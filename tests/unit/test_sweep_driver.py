@@ -121,3 +121,19 @@ def test_live_view_in_a_terminal_and_plain_lines_elsewhere() -> None:
     view.on_experiment_end(trials=[a, b])
     assert "[safex] finished ppo_lagrangian-PointGoal1-s0" in out.getvalue()
     assert "ppo_lagrangian-PointGoal1-s0" not in view.rows
+
+
+def test_a_resumed_sweep_counts_the_steps_of_trials_that_finished_before_it() -> None:
+    """Tune restores a finished trial with its last result and reports nothing for it."""
+    lines: list[str] = []
+    progress = ProgressCallback(total_steps=4000, write=lines.append, every_s=0.0)
+    finished = _trial("ppo-PointGoal1-s0", status="TERMINATED")
+    finished.run_metadata = types.SimpleNamespace(last_result={"time/env_steps": 2000.0})
+    running = _trial("ppo-PointGoal1-s1")
+    progress.on_trial_result(iteration=1, trials=[finished, running], trial=running,
+                             result={"epoch": 3, "time/env_steps": 1000.0, "perf/sps": 100.0})
+    assert "env steps 3,000/4,000 | 100 steps/s | ETA 10 s" in lines[-1]
+    # A trial that finishes in this run keeps the steps it reported.
+    running.status = "TERMINATED"
+    progress.on_trial_complete(iteration=2, trials=[finished, running], trial=running)
+    assert "2 done" in lines[-1] and "env steps 3,000/4,000" in lines[-1]

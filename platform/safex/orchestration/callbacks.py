@@ -350,6 +350,7 @@ class ProgressCallback(tune.Callback):
         status: dict[str, int] = defaultdict(int)
         for t in trials:
             status[self._status.get(safex_trial_id(t), t.status)] += 1
+            self._count_finished_before(t)
         done = sum(self.steps.values())
         if self.start_steps is None:
             self.start_steps = done
@@ -366,6 +367,17 @@ class ProgressCallback(tune.Callback):
                 f"{status['ERROR']} failed, {status['PENDING'] + status['PAUSED']} pending | "
                 f"env steps {int(done):,}/{self.total_steps:,} | {rate:,.0f} steps/s | "
                 f"ETA {eta}")
+
+    def _count_finished_before(self, trial: Any) -> None:
+        """A resumed sweep's trials that finished before it report nothing now: their steps
+        come from the result Tune restored, or the line would count them as never run."""
+        tid = safex_trial_id(trial)
+        if tid in self.steps or trial.status != "TERMINATED":
+            return
+        metadata = getattr(trial, "run_metadata", None)
+        restored = (getattr(metadata, "last_result", None) or {}).get("time/env_steps")
+        if restored:
+            self.steps[tid] = float(restored)
 
     def on_trial_result(self, iteration: int, trials: list[Any], trial: Any,
                         result: dict[str, Any], **info: Any) -> None:

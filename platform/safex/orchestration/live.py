@@ -64,10 +64,10 @@ class LiveView(ProgressCallback):
                           _num(row.get("perf/sps"), ",.0f"), _num(row.get("train/ep_ret"), ".2f"),
                           Text(cost, style="red" if over else ""),
                           _num(row.get("lagrange/lambda"), ".3f"))
+        line = self._line(self.trials).removeprefix("[safex] ")  # first: it counts resumed trials
         done = sum(self.steps.values())
         bar = ProgressBar(total=max(self.total_steps, 1), completed=min(done, self.total_steps),
                           width=40)
-        line = self._line(self.trials).removeprefix("[safex] ")
         footer = Table.grid(padding=(0, 1))
         footer.add_row(bar, Text(line))
         return Group(table, footer)
