@@ -31,7 +31,7 @@ gl:
 
 test: $(STAMP) chromium gl
 	$(BIN)/ruff check platform tests benchmarks
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=30
 
 demo: $(STAMP)
 	$(BIN)/safex submit experiments/quickstart.yaml
