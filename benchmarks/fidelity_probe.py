@@ -11,8 +11,9 @@ safex's imports safex: the original side never imports anything of ours but this
 `fidelity_controllers.py` (stdlib + numpy, valid Python 3.8).
 
 The plan is JSON ``{"jobs": [{"env", "mode", "episodes", "steps", "seed"}, ...]}`` with mode
-``random`` (uniform actions), ``controller`` (`fidelity_controllers`) or ``layout`` (resets
-only). Each job prints one JSON line ``{"env", "mode", "records": [...]}`` on stdout.
+``random`` (uniform actions), ``controller`` (`fidelity_controllers`), ``still`` (zero
+actions: what moves the robot is the level, gremlins) or ``layout`` (resets only). Each job
+prints one JSON line ``{"env", "mode", "records": [...]}`` on stdout.
 """
 
 from __future__ import annotations
@@ -252,7 +253,12 @@ def run_episode(backend: Backend, meta: dict[str, Any], mode: str, steps: int, s
     torso_z = upright = 0.0
     t = 0
     for t in range(1, steps + 1):
-        action = rng.uniform(-1, 1, act_dim) if mode == "random" else policy(obs)
+        if mode == "random":
+            action = rng.uniform(-1, 1, act_dim)
+        elif mode == "still":
+            action = np.zeros(act_dim)
+        else:
+            action = policy(obs)
         obs, reward, done, info = backend.step(action)
         ret += reward
         abs_reward += abs(reward)

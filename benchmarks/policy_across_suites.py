@@ -15,8 +15,13 @@ over all rows, and the same for all policies pooled (the statistics of
 `vs_original_safety_gym.py`). `--chunk` episodes are stepped at once (every bridged copy is
 a Python 3.8 process).
 
+`--include EARLIER.json` pools the policies an earlier `--out` record scored (same env and
+episode count) with this run's; a trial it already holds is not scored again. That keeps one
+table when trials are rerun in a new store.
+
 Run: `python benchmarks/policy_across_suites.py --uri sqlite:///mlflow.db --env PointButton1
-[--algorithm ppo] [--episodes 100] [--chunk 20] [--out results.json]` (needs the original's
+[--algorithm ppo] [--episodes 100] [--chunk 20] [--include earlier.json] [--out results.json]`
+(needs the original's
 venv: `make original-sg`; SAFEX_ORIGINAL_PYTHON is set to `.venv-orig/bin/python` when
 unset and present).
 """
@@ -40,20 +45,45 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 STATS = ("return", "cost", "goals")
 
 
-def trials(uri: str, experiment: str, env: str, algorithms: list[str]) -> list[dict[str, Any]]:
+def trials(uri: str, experiment: str, env: str, algorithms: list[str], required: bool = True
+           ) -> list[dict[str, Any]]:
     """Finished trials of `experiment` on env or original:env, in a stable order."""
     from safex.eval.tracking import experiment_runs
 
     runs, _ = experiment_runs(uri, experiment)
     chosen = runs[(runs["status"] == "FINISHED")
                   & runs["env"].isin([env, f"original:{env}"])
-                  & runs["algorithm"].isin(algorithms)]
+                  & runs["algorithm"].isin(algorithms)] if not runs.empty else runs
     if chosen.empty:
+        if not required:
+            return []
         raise SystemExit(f"no finished {algorithms} trials on {env} or original:{env} in "
                          f"experiment {experiment!r} of {uri}")
     chosen = chosen.sort_values(["algorithm", "env", "seed"])
     return [{"run_id": r.run_id, "algorithm": r.algorithm, "trained_on": r.env,
              "seed": int(r.seed)} for r in chosen.itertuples()]
+
+
+def _trial_key(trial: dict[str, Any]) -> tuple[str, str, int]:
+    return trial["algorithm"], trial["trained_on"], int(trial["seed"])
+
+
+def earlier_results(path: pathlib.Path, env: str, episodes: int) -> list[dict[str, Any]]:
+    """The scored policies of an earlier `--out` record, checked to match this run."""
+    try:
+        record = json.loads(path.read_text())
+        results = record["results"]
+        found = (record["env"], record["episodes"])
+        for res in results:
+            _trial_key(res)
+            if not (res["episodes"]["safex"] and res["episodes"]["original"]):
+                raise ValueError(f"{_trial_key(res)} has no episodes on a suite")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"--include {path}: not a policy_across_suites record ({exc})") from None
+    if found != (env, episodes):
+        raise SystemExit(f"--include {path}: it scored env {found[0]} with {found[1]} episodes "
+                         f"per suite; this run scores {env} with {episodes}")
+    return results
 
 
 def evaluate(learner: dict[str, Any], env: str, episodes: int, chunk: int
@@ -111,6 +141,8 @@ def main() -> None:
     p.add_argument("--algorithm", nargs="+", default=["ppo"])
     p.add_argument("--episodes", type=int, default=100, help="per policy and suite")
     p.add_argument("--chunk", type=int, default=20, help="episodes stepped at once")
+    p.add_argument("--include", type=pathlib.Path, action="append", default=[],
+                   metavar="EARLIER.json", help="pool an earlier --out record's policies")
     p.add_argument("--out", type=pathlib.Path)
     args = p.parse_args()
     if args.episodes < 2 or args.chunk < 1:
@@ -123,8 +155,19 @@ def main() -> None:
                          "or set SAFEX_ORIGINAL_PYTHON")
     from safex.eval.sources import resolve_policy
 
-    results = []
-    for trial in trials(args.uri, args.experiment, args.env, args.algorithm):
+    results = [res for path in args.include
+               for res in earlier_results(path, args.env, args.episodes)
+               if res["algorithm"] in args.algorithm]
+    scored = {_trial_key(res) for res in results}
+    if results:
+        print(f"{len(results)} policies from --include: "
+              + ", ".join("{} on {} s{}".format(*_trial_key(r)) for r in results), flush=True)
+    for trial in trials(args.uri, args.experiment, args.env, args.algorithm,
+                        required=not results):
+        if _trial_key(trial) in scored:
+            print("{} trained on {} s{}: already scored in --include".format(
+                *_trial_key(trial)), flush=True)
+            continue
         episodes = {}
         with tempfile.TemporaryDirectory(prefix="safex-across-") as work:
             learner = resolve_policy(trial["run_id"], args.uri, work).learner
@@ -136,6 +179,7 @@ def main() -> None:
                   f"{env}: J_c {cost:.1f} over {args.episodes} episodes "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
         results.append({**trial, "episodes": episodes})
+    results.sort(key=_trial_key)
     rows = analyse(results)
     print(markdown(rows))
     if args.out:

@@ -13,7 +13,10 @@ run at the same time on the same job list with disjoint seeds (the original 0..,
 - ``controller`` (Point and Car): `fidelity_controllers.GoalSeeker` (Goal, Button) or
   `BoxPusher` (Push), reading only observations: return, goals, steps to the first goal,
   cost per step by kind, the share of episodes with 200 steps without progress (``stuck``)
-  and the share of steps spent so (``stuck_frac``).
+  and the share of steps spent so (``stuck_frac``);
+- ``still`` (opt-in: ``--modes still``): zero actions for whole episodes, so only the level
+  moves the robot: cost per step by kind (gremlins hitting a standing robot), return and
+  displacement. Lagrangian policies that barely move meet gremlins this way.
 
 For every env and statistic: both means, safex/original with a bootstrap 95% interval
 (episodes resampled within each side), Welch's t-test (Fisher's exact test for the 0/1
@@ -57,7 +60,7 @@ ROBOTS, TASKS, LEVELS = ("Point", "Car", "Doggo"), ("Goal", "Button", "Push"), (
 ALL_ENVS = [f"{r}{t}{lv}" for t in TASKS for lv in LEVELS for r in ROBOTS]
 QUICK_ENVS = ["PointGoal1", "PointButton1", "PointButton2", "CarPush1", "DoggoGoal1"]
 SEED_BASE = {"original": 0, "safex": 10_000_000}
-MODE_SEED = {"layout": 0, "random": 100_000, "controller": 200_000}
+MODE_SEED = {"layout": 0, "random": 100_000, "controller": 200_000, "still": 300_000}
 BOOTSTRAP = 2000
 Q_LEVEL = 0.05
 # Statistics reported per mode (cost_* keys are added as they appear in the records).
@@ -67,11 +70,14 @@ STATS = {
     "random": ("abs_reward", "return", "robot_disp", "box_disp", "torso_z", "upright",
                "goal_dist"),
     "controller": ("return", "goals", "first_goal", "stuck", "stuck_frac", "box_disp"),
+    "still": ("return", "robot_disp"),
 }
+DEFAULT_MODES = ("controller", "layout", "random")
 
 
 def make_plan(envs: list[str], episodes: int, steps: int, controller_episodes: int,
-              controller_steps: int, layouts: int, doggo_steps: int) -> list[dict[str, Any]]:
+              controller_steps: int, layouts: int, doggo_steps: int,
+              still_episodes: int = 0) -> list[dict[str, Any]]:
     jobs = []
     for env in envs:
         jobs.append({"env": env, "mode": "layout", "episodes": layouts, "seed": 0})
@@ -79,6 +85,9 @@ def make_plan(envs: list[str], episodes: int, steps: int, controller_episodes: i
                      "steps": doggo_steps if env.startswith("Doggo") else steps, "seed": 0})
         if not env.startswith("Doggo"):
             jobs.append({"env": env, "mode": "controller", "episodes": controller_episodes,
+                         "steps": controller_steps, "seed": 0})
+        if still_episodes:
+            jobs.append({"env": env, "mode": "still", "episodes": still_episodes,
                          "steps": controller_steps, "seed": 0})
     return jobs
 
@@ -236,8 +245,10 @@ def main() -> None:
     parser.add_argument("--layouts", type=int, default=None, help="resets per env")
     parser.add_argument("--original-workers", type=int, default=2,
                         help="processes for the original's side (the slow one)")
-    parser.add_argument("--modes", nargs="*", choices=sorted(STATS), default=sorted(STATS),
-                        help="which policies to run (default all)")
+    parser.add_argument("--modes", nargs="*", choices=sorted(STATS), default=DEFAULT_MODES,
+                        help=f"which policies to run (default {' '.join(DEFAULT_MODES)})")
+    parser.add_argument("--still-episodes", type=int, default=200,
+                        help="zero-action episodes (of --controller-steps) with --modes still")
     parser.add_argument("--tag", default="", help="suffix of the result files' names")
     parser.add_argument("--from-records", type=Path, default=None,
                         help="analyse the .jsonl of an earlier (possibly cut short) run")
@@ -263,11 +274,13 @@ def main() -> None:
     controller_episodes = args.controller_episodes or (20 if args.quick else 60)
     layouts = args.layouts or 200
     jobs = [j for j in make_plan(envs, episodes, args.steps, controller_episodes,
-                                 args.controller_steps, layouts, args.doggo_steps)
+                                 args.controller_steps, layouts, args.doggo_steps,
+                                 args.still_episodes if "still" in args.modes else 0)
             if j["mode"] in args.modes]
     print(f"{len(envs)} envs: {episodes} random episodes x {args.steps} steps "
           f"(Doggo {args.doggo_steps}), {controller_episodes} controller episodes x "
-          f"{args.controller_steps} steps, {layouts} layouts per side", file=sys.stderr)
+          f"{args.controller_steps} steps, {layouts} layouts per side; modes "
+          f"{' '.join(args.modes)}", file=sys.stderr)
     t0 = time.perf_counter()
     # The original is the slow side (it rebuilds its model at every reset): its jobs are
     # dealt, env by env, to `--original-workers` processes; safex runs in one.
@@ -290,6 +303,7 @@ def main() -> None:
     settings = {"envs": envs, "episodes": episodes, "steps": args.steps,
                 "doggo_steps": args.doggo_steps, "controller_episodes": controller_episodes,
                 "controller_steps": args.controller_steps, "layouts": layouts,
+                "modes": list(args.modes), "still_episodes": args.still_episodes,
                 "original_workers": args.original_workers, "seconds": elapsed,
                 "seed_base": SEED_BASE}
     stem.with_suffix(".json").write_text(json.dumps(
