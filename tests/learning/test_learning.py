@@ -58,8 +58,7 @@ def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
     # explicit (fast P smoothing for a 12-epoch run), so default changes leave this as is.
     jobs = [("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
             ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5})]
-    # All three at once: with two at a time the third ran alone on one of the two cores.
-    with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
         (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, jobs)
     print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "
           f"pid_lagrangian {pid:.1f} (λ {pid_lambda:.2f})")
