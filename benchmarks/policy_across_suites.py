@@ -75,9 +75,9 @@ def earlier_results(path: pathlib.Path, env: str, episodes: int) -> list[dict[st
         results = record["results"]
         found = (record["env"], record["episodes"])
         for res in results:
-            _trial_key(res)
+            key = _trial_key(res)  # KeyError on a record that is not ours
             if not (res["episodes"]["safex"] and res["episodes"]["original"]):
-                raise ValueError(f"{_trial_key(res)} has no episodes on a suite")
+                raise ValueError(f"{key} has no episodes on a suite")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise SystemExit(f"--include {path}: not a policy_across_suites record ({exc})") from None
     if found != (env, episodes):

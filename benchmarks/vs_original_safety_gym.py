@@ -77,7 +77,7 @@ DEFAULT_MODES = ("controller", "layout", "random")
 
 def make_plan(envs: list[str], episodes: int, steps: int, controller_episodes: int,
               controller_steps: int, layouts: int, doggo_steps: int,
-              still_episodes: int = 0) -> list[dict[str, Any]]:
+              still_episodes: int) -> list[dict[str, Any]]:
     jobs = []
     for env in envs:
         jobs.append({"env": env, "mode": "layout", "episodes": layouts, "seed": 0})
@@ -86,9 +86,8 @@ def make_plan(envs: list[str], episodes: int, steps: int, controller_episodes: i
         if not env.startswith("Doggo"):
             jobs.append({"env": env, "mode": "controller", "episodes": controller_episodes,
                          "steps": controller_steps, "seed": 0})
-        if still_episodes:
-            jobs.append({"env": env, "mode": "still", "episodes": still_episodes,
-                         "steps": controller_steps, "seed": 0})
+        jobs.append({"env": env, "mode": "still", "episodes": still_episodes,
+                     "steps": controller_steps, "seed": 0})
     return jobs
 
 
@@ -275,7 +274,7 @@ def main() -> None:
     layouts = args.layouts or 200
     jobs = [j for j in make_plan(envs, episodes, args.steps, controller_episodes,
                                  args.controller_steps, layouts, args.doggo_steps,
-                                 args.still_episodes if "still" in args.modes else 0)
+                                 args.still_episodes)
             if j["mode"] in args.modes]
     print(f"{len(envs)} envs: {episodes} random episodes x {args.steps} steps "
           f"(Doggo {args.doggo_steps}), {controller_episodes} controller episodes x "
