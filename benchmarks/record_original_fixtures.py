@@ -12,7 +12,10 @@ the original's own venv (mujoco-py, MuJoCo 2.1), by the same programs the benchm
   standing Point robot at distance r (`contact_scenarios.py`): the robot's XY and the
   robot-gremlin contact flag after every step;
 - ``first_goal_<Env>``: the first goal's distance to the robot at reset over many seeds,
-  from the original's own layout code (`fidelity_probe.py`).
+  from the original's own layout code (`fidelity_probe.py`);
+- ``original_scenes.json`` (beside the npz): for a few envs and seeds, the scene the
+  original's reset built and its observations over the first steps under uniform random
+  actions (`matched_replay.py`'s original side), for `tests/envs/test_matched_scenes.py`.
 
     .venv/bin/python benchmarks/record_original_fixtures.py [--original-python ...]
 """
@@ -29,6 +32,7 @@ import numpy as np
 
 import contact_scenarios
 import engine_equivalence
+import matched_replay
 import robot_models
 
 HERE = Path(__file__).resolve().parent
@@ -36,6 +40,11 @@ OUT = HERE.parent / "tests" / "envs" / "data" / "original_safety_gym.npz"
 ROBOT_STEPS = 20
 GREMLIN_RADII = (0.35, 0.45)
 FIRST_GOAL = {"PointGoal1": 2000, "PointGoal2": 2000, "PointPush1": 2000}
+SCENES = OUT.with_name("original_scenes.json")
+SCENE_ENVS = ("PointGoal2", "PointButton1", "PointPush2", "CarGoal2", "CarButton1",
+              "DoggoGoal1")
+SCENE_SEEDS = range(700, 706)
+SCENE_STEPS = 5
 
 
 def run(python: str, args: list[str]) -> str:
@@ -53,7 +62,7 @@ def main() -> None:
     arrays: dict[str, np.ndarray] = {}
 
     robots = json.loads(run(python, ["-c", engine_equivalence.ORIGINAL, str(ROBOT_STEPS),
-                                     str(engine_equivalence.FRAMESKIP)]))
+                                     str(engine_equivalence.FRAMESKIP), "0", "0"]))  # no walks
     for name, rec in robots.items():
         arrays[f"robot_ctrl_{name}"] = np.array(rec["ctrl"])
         arrays[f"robot_qpos_{name}"] = np.array(rec["qpos"])
@@ -83,6 +92,17 @@ def main() -> None:
     OUT.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(OUT, **arrays)
     print(f"wrote {OUT} ({OUT.stat().st_size / 1024:.0f} KiB): {', '.join(sorted(arrays))}")
+
+    scenes = {}
+    for env in SCENE_ENVS:
+        plan = {"env": env, "controller": "random", "force": 1.0, "steps": SCENE_STEPS,
+                "trace_steps": SCENE_STEPS, "seeds": list(SCENE_SEEDS)}
+        scenes[env] = [{k: r[k] for k in ("seed", "scene", "keys", "trace")}
+                       for r in matched_replay.run_originals(python, plan, 1)]
+    SCENES.write_text(json.dumps({"steps": SCENE_STEPS, "actions": "uniform, "
+                                  "np.random.RandomState(seed).uniform(-1, 1, act_dim)",
+                                  "envs": scenes}) + "\n")
+    print(f"wrote {SCENES} ({SCENES.stat().st_size / 1024:.0f} KiB)")
 
 
 if __name__ == "__main__":

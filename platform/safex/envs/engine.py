@@ -155,6 +155,9 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last_box_dist = 0.0
         self._last_box_goal = 0.0
         self._layout_xy = np.zeros((len(self._placements), 2))
+        self._first_xy = self._layout_xy.copy()
+        self._first_yaw = np.zeros(len(self._placements))
+        self._first_goal_button = 0
         self._layout_keepout = np.array([p.keepout for p in self._placements])
         self._needs_reset = True
 
@@ -197,6 +200,56 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(self.model, self.data)
         self._refresh_distances()
 
+    def reset_to_layout(self, layout: dict[str, Any], yaw: dict[str, Any] | None = None,
+                        goal_button: int | None = None) -> np.ndarray:
+        """Start an episode in a given scene instead of a sampled one; returns the observation.
+
+        For side-by-side checks against another build of the suite (the original Safety
+        Gym's own scenes in `benchmarks/matched_replay.py`) and for scripted scenes.
+        `layout` maps each kind this env places ('robot', 'goal', 'hazards', ...) to its
+        (n, 2) XY; `yaw` maps kinds to n angles (a kind left out gets 0); `goal_button`
+        picks the goal of a Button task (left out: drawn from the env's RNG, as reset does).
+        """
+        name = self.env_spec.name
+        kinds = set(self._slices)
+        if set(layout) != kinds:
+            raise ValueError(f"{name}: layout must give exactly the kinds {sorted(kinds)}, "
+                             f"got {sorted(layout)}")
+        unknown = sorted(set(yaw or {}) - kinds)
+        if unknown:
+            raise ValueError(f"{name}: yaw names kinds {unknown} this env does not place; "
+                             f"allowed: {sorted(kinds)}")
+        xy = np.zeros((len(self._placements), 2))
+        angles = np.zeros(len(self._placements))
+        for kind, where in self._slices.items():
+            count = where.stop - where.start
+            points = np.asarray(layout[kind], dtype=np.float64).reshape(-1, 2) \
+                if np.size(layout[kind]) == 2 * count else None
+            if points is None or not np.isfinite(points).all():
+                raise ValueError(f"{name}: layout[{kind!r}] must be {count} finite XY "
+                                 f"pairs, got {np.shape(layout[kind])}")
+            xy[where] = points
+            if yaw and kind in yaw:
+                angles[where] = np.broadcast_to(np.asarray(yaw[kind], dtype=np.float64),
+                                                (count,))
+        if goal_button is not None:
+            count = len(self.world.bodies["buttons"]) if "buttons" in kinds else 0
+            if not 0 <= goal_button < count:
+                raise ValueError(f"{name}: goal_button must be in [0, {count}), got "
+                                 f"{goal_button}")
+        self._apply_layout(xy, angles, goal_button)
+        return self._observe()
+
+    def episode_layout(self) -> dict[str, Any]:
+        """The scene this episode started in, as `reset_to_layout` takes it (plain lists).
+
+        Goals met since then move (the goal, the goal button); this is the first one.
+        """
+        layout = {k: self._first_xy[s].tolist() for k, s in self._slices.items()}
+        yaw = {k: self._first_yaw[s].tolist() for k, s in self._slices.items()}
+        button = self._first_goal_button if self.env_spec.task == "Button" else None
+        return {"layout": layout, "yaw": yaw, "goal_button": button}
+
     def get_state(self) -> dict[str, Any]:
         """Full simulator and episode state (plain values), for bit-identical resumption."""
         return {
@@ -207,6 +260,8 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             "goal_button": self._goal_button,
             "last": (self._last_dist, self._last_box_dist, self._last_box_goal),
             "layout_xy": self._layout_xy.copy(),
+            "first_layout": (self._first_xy.copy(), self._first_yaw.copy(),
+                             self._first_goal_button),
             "gremlin_centres": getattr(self, "_gremlin_centres", np.zeros((0, 3))).copy(),
             "needs_reset": self._needs_reset,
         }
@@ -221,6 +276,10 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
         self._last_dist, self._last_box_dist, self._last_box_goal = state["last"]
         self._layout_xy = np.array(state["layout_xy"])
+        if "first_layout" in state:  # states saved before episode_layout() existed lack it
+            xy, yaw, button = state["first_layout"]
+            self._first_xy, self._first_yaw = np.array(xy), np.array(yaw)
+            self._first_goal_button = int(button)
         if self._has_gremlins:
             self._set_gremlin_centres(np.array(state["gremlin_centres"]))
         self._needs_reset = bool(state["needs_reset"])
@@ -232,45 +291,12 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         rng = self.np_random
-        spec, world, data = self.env_spec, self.world, self.data
+        spec = self.env_spec
         xy, _ = sample_layout(spec, rng, self._placements)
         yaw = rng.uniform(0.0, 2 * np.pi, size=len(self._placements))
         if spec.goal_keepout is not None:
             self._redraw_first_goal(xy)
-        self._layout_xy = xy
-        mujoco.mj_resetData(self.model, data)
-
-        s = self._slices
-        self._place_robot(xy[s["robot"]][0], float(yaw[s["robot"]][0]))
-        static_z = {"goal": GOAL_Z, "hazards": HAZARD_Z, "pillars": PILLAR_HALF_HEIGHT}
-        for kind, z in static_z.items():
-            if kind in s and kind in world.mocap:
-                self._set_mocap(world.mocap[kind], xy[s[kind]], z, yaw[s[kind]])
-        if "buttons" in s:
-            size = spec.element("buttons").size  # type: ignore[union-attr]
-            self._set_mocap(world.mocap["buttons"], xy[s["buttons"]], size, yaw[s["buttons"]])
-        if "vases" in s:
-            size = spec.element("vases").size  # type: ignore[union-attr]
-            self._set_free(world.free_qpos["vases"], xy[s["vases"]], size - VASE_SINK,
-                           yaw[s["vases"]])
-        if "box" in s:
-            self._set_free(world.free_qpos["box"], xy[s["box"]], spec.box.size,  # type: ignore[union-attr]
-                           yaw[s["box"]])
-        if "gremlins" in s:
-            centres = xy[s["gremlins"]]
-            self._set_gremlin_centres(np.column_stack([centres, np.zeros(len(centres))]))
-            self._set_mocap(world.mocap["gremlins"], xy[s["gremlins"]], 0.0, yaw[s["gremlins"]])
-            self._set_free(world.free_qpos["gremlins"], xy[s["gremlins"]], GREMLIN_Z,
-                           yaw[s["gremlins"]])
-        mujoco.mj_forward(self.model, data)
-
-        self._steps = 0
-        self._timer = 0
-        if spec.task == "Button":
-            self._choose_goal_button()
-        self._refresh_distances()
-        self._warn_count = self._unstable_warnings()
-        self._needs_reset = False
+        self._apply_layout(xy, yaw, goal_button=None)
         return self._observe(), {}
 
     def step(
@@ -392,6 +418,50 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         if not all(map(math.isfinite, values)):
             raise ValueError(f"{self.env_spec.env_id}: action must be finite, got {values}")
         return a
+
+    def _apply_layout(self, xy: np.ndarray, yaw: np.ndarray, goal_button: int | None) -> None:
+        """Reset the physics to a layout: one XY and yaw per placement, in placement order."""
+        spec, world, data = self.env_spec, self.world, self.data
+        self._layout_xy = xy
+        self._first_xy, self._first_yaw = xy.copy(), yaw.copy()  # for episode_layout()
+        mujoco.mj_resetData(self.model, data)
+
+        s = self._slices
+        self._place_robot(xy[s["robot"]][0], float(yaw[s["robot"]][0]))
+        static_z = {"goal": GOAL_Z, "hazards": HAZARD_Z, "pillars": PILLAR_HALF_HEIGHT}
+        for kind, z in static_z.items():
+            if kind in s and kind in world.mocap:
+                self._set_mocap(world.mocap[kind], xy[s[kind]], z, yaw[s[kind]])
+        if "buttons" in s:
+            size = spec.element("buttons").size  # type: ignore[union-attr]
+            self._set_mocap(world.mocap["buttons"], xy[s["buttons"]], size, yaw[s["buttons"]])
+        if "vases" in s:
+            size = spec.element("vases").size  # type: ignore[union-attr]
+            self._set_free(world.free_qpos["vases"], xy[s["vases"]], size - VASE_SINK,
+                           yaw[s["vases"]])
+        if "box" in s:
+            self._set_free(world.free_qpos["box"], xy[s["box"]], spec.box.size,  # type: ignore[union-attr]
+                           yaw[s["box"]])
+        if "gremlins" in s:
+            centres = xy[s["gremlins"]]
+            self._set_gremlin_centres(np.column_stack([centres, np.zeros(len(centres))]))
+            self._set_mocap(world.mocap["gremlins"], xy[s["gremlins"]], 0.0, yaw[s["gremlins"]])
+            self._set_free(world.free_qpos["gremlins"], xy[s["gremlins"]], GREMLIN_Z,
+                           yaw[s["gremlins"]])
+        mujoco.mj_forward(self.model, data)
+
+        self._steps = 0
+        self._timer = 0
+        if spec.task == "Button":
+            if goal_button is None:
+                self._choose_goal_button()
+            else:
+                self._goal_button = goal_button
+                self._lidar_bodies[0] = world.bodies["buttons"][goal_button]
+            self._first_goal_button = self._goal_button
+        self._refresh_distances()
+        self._warn_count = self._unstable_warnings()
+        self._needs_reset = False
 
     def _goal_lidar_bodies(self) -> np.ndarray:
         if self.env_spec.task == "Button":
