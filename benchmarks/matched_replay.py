@@ -283,6 +283,9 @@ def main() -> None:
     parser.add_argument("--trace-steps", type=int, default=200,
                         help="steps whose observations are compared entry by entry")
     parser.add_argument("--workers", type=int, default=2, help="original-side processes")
+    parser.add_argument("--first-seed", type=int, default=SEED_BASE,
+                        help="episodes use seeds first-seed, first-seed + 1, ...")
+    parser.add_argument("--tag", default="", help="suffix of the result file's name")
     args = parser.parse_args()
     if not 0.0 < args.force <= 1.0:
         parser.error(f"--force must be in (0, 1], got {args.force}")
@@ -294,7 +297,7 @@ def main() -> None:
                  "(or pass --original-python)")
     plan = {"env": args.env, "controller": args.controller, "force": args.force,
             "steps": args.steps, "trace_steps": args.trace_steps,
-            "seeds": list(range(SEED_BASE, SEED_BASE + args.episodes))}
+            "seeds": list(range(args.first_seed, args.first_seed + args.episodes))}
     t0 = time.perf_counter()
     originals = run_originals(args.original_python, plan, max(1, args.workers))
     t1 = time.perf_counter()
@@ -306,12 +309,12 @@ def main() -> None:
     print(report(summary))
     RESULTS.mkdir(exist_ok=True)
     force = f"_{args.force:g}" if args.controller == "seeker" else ""
-    path = RESULTS / f"matched_replay_{args.env}_{args.controller}{force}.json"
+    path = RESULTS / f"matched_replay_{args.env}_{args.controller}{force}{args.tag}.json"
     episodes = [{"seed": o["seed"], "scene": o["scene"], "original": o["totals"],
                  "safex": s["totals"], **p}
                 for o, s, p in zip(originals, ours, summary.pop("per_episode"), strict=True)]
     path.write_text(json.dumps({"settings": {k: v for k, v in plan.items() if k != "seeds"},
-                                "seed_base": SEED_BASE, "summary": summary,
+                                "first_seed": args.first_seed, "summary": summary,
                                 "episodes": episodes}, allow_nan=False))
     print(f"{path} ({(time.perf_counter() - t0) / 60:.1f} min)")
 

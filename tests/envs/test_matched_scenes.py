@@ -120,7 +120,8 @@ def test_goal_button_is_the_one_asked_for() -> None:
 
 @pytest.mark.parametrize(("change", "message"), [
     (lambda s: s["layout"].pop("hazards"), "exactly the kinds"),
-    (lambda s: s["layout"].update(hazards=s["layout"]["hazards"][:3]), r"layout\[.hazards.\] must be 4"),
+    (lambda s: s["layout"].update(hazards=s["layout"]["hazards"][:3]),
+     r"layout\[.hazards.\] must be 4"),
     (lambda s: s["layout"].update(robot=[[float("nan"), 0.0]]), "finite"),
     (lambda s: s["yaw"].update(box=[0.0]), "does not place"),
     (lambda s: s.update(goal_button=4), r"goal_button must be in \[0, 4\)"),

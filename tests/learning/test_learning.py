@@ -45,20 +45,24 @@ def test_ppo_learns_pointgoal0_well_above_random() -> None:
 
 def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
     algo, config = job
-    runner = TrialRunner(TrialSpec(algo=algo, env="PointGoal1", seed=1, total_steps=240_000,
+    runner = TrialRunner(TrialSpec(algo=algo, env="PointGoal1", seed=1, total_steps=160_000,
                                    steps_per_epoch=20_000, envs_per_worker=20,
                                    config={**SMALL, **config}))
     while not runner.done:
         runner.run_epoch()
-    return _tail(runner, "train/ep_cost", epochs=4), runner.history[-1]["lagrange/lambda"]
+    return _tail(runner, "train/ep_cost", epochs=3), runner.history[-1]["lagrange/lambda"]
 
 
 def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
-    # A tight limit makes the multiplier act early; 80 episodes per tail estimate. Gains are
-    # explicit (fast P smoothing for a 12-epoch run), so default changes leave this as is.
+    # A tight limit makes the multiplier act early; 60 episodes per tail estimate. Gains are
+    # explicit (fast P smoothing for an 8-epoch run), so default changes leave this as is.
+    # At 160k steps, seeds 1/2/3 end at ppo_lagrangian/ppo cost ratios 0.27/0.03/0.56 and
+    # pid 0.29/0.14/0.59 (2026-12-16), so the 0.7 bound holds off this test's seed too.
     jobs = [("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
             ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5})]
-    with multiprocessing.get_context("spawn").Pool(2) as pool:
+    # One process per job: on 2 cores three at once end sooner than two, then one alone.
+    # Each job's numbers are its own (seeded, one thread), whatever the pool.
+    with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
         (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, jobs)
     print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "
           f"pid_lagrangian {pid:.1f} (λ {pid_lambda:.2f})")
