@@ -22,8 +22,8 @@ SCENES = json.loads((pathlib.Path(__file__).with_name("data") / "original_scenes
                     .read_text())
 # Entries that part from the original within the first steps for a known reason:
 # - gremlins_lidar, box_lidar: MuJoCo 2.1 tips some resting boxes (gremlins, the Push box)
-#   when first pulled, by ~1 mm; the original's own XML run in MuJoCo 4 does not (engine,
-#   not model: `benchmarks/matched_replay.py`, benchmarks/README).
+#   when first pulled, by ~1 mm; the original's own XML run in MuJoCo 4 parts from it the
+#   same way (the engine, not our model: benchmarks/README, "The same scene on both suites").
 # - the Car's sensors: it starts with its wheels exactly touching the floor, and whether
 #   each wheel makes one contact or two turns on the last bit of the yaw quaternion (numpy
 #   1.23's cos, which the original used, and numpy 2's differ by 1 ulp). With the original's
