@@ -223,12 +223,11 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         angles = np.zeros(len(self._placements))
         for kind, where in self._slices.items():
             count = where.stop - where.start
-            points = np.asarray(layout[kind], dtype=np.float64).reshape(-1, 2) \
-                if np.size(layout[kind]) == 2 * count else None
-            if points is None or not np.isfinite(points).all():
+            points = np.asarray(layout[kind], dtype=np.float64)
+            if points.size != 2 * count or not np.isfinite(points).all():
                 raise ValueError(f"{name}: layout[{kind!r}] must be {count} finite XY "
-                                 f"pairs, got {np.shape(layout[kind])}")
-            xy[where] = points
+                                 f"pairs, got {points.shape}")
+            xy[where] = points.reshape(-1, 2)
             if yaw and kind in yaw:
                 angles[where] = np.broadcast_to(np.asarray(yaw[kind], dtype=np.float64),
                                                 (count,))
@@ -273,7 +272,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps, self._timer = int(state["steps"]), int(state["timer"])
         self._goal_button = int(state["goal_button"])
         if self.env_spec.task == "Button":
-            self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
+            self._set_goal_button(self._goal_button)
         self._last_dist, self._last_box_dist, self._last_box_goal = state["last"]
         self._layout_xy = np.array(state["layout_xy"])
         if "first_layout" in state:  # states saved before episode_layout() existed lack it
@@ -456,8 +455,7 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
             if goal_button is None:
                 self._choose_goal_button()
             else:
-                self._goal_button = goal_button
-                self._lidar_bodies[0] = world.bodies["buttons"][goal_button]
+                self._set_goal_button(goal_button)
             self._first_goal_button = self._goal_button
         self._refresh_distances()
         self._warn_count = self._unstable_warnings()
@@ -510,9 +508,12 @@ class SafexEnv(gym.Env[np.ndarray, np.ndarray]):
         xy[goal] = new_xy
 
     def _choose_goal_button(self) -> None:
-        count = len(self.world.bodies["buttons"])
-        self._goal_button = int(self.np_random.integers(count))
-        self._lidar_bodies[0] = self.world.bodies["buttons"][self._goal_button]
+        self._set_goal_button(int(self.np_random.integers(len(self.world.bodies["buttons"]))))
+
+    def _set_goal_button(self, button: int) -> None:
+        """Make `button` the goal; the goal lidar watches it."""
+        self._goal_button = button
+        self._lidar_bodies[0] = self.world.bodies["buttons"][button]
 
     def _robot_xy_dist(self, target: np.ndarray) -> float:
         px, py, _ = self._xpos[self.world.robot_body].tolist()
