@@ -148,11 +148,17 @@ def main() -> None:
         overrides[key] = yaml.safe_load(value)
     jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes, overrides)
             for task in args.tasks for seed in args.seeds for variant in args.variants]
+    results: list[dict[str, Any]] = []
     with mp.get_context("spawn").Pool(args.jobs) as pool:
-        results = pool.map(run, jobs, chunksize=1)
-    if args.out is not None:
-        args.out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
-                                        "trials": results}, indent=1))
+        # Written after every trial: hours of runs are not lost to a later one's failure.
+        for result in pool.imap_unordered(run, jobs, chunksize=1):
+            results.append(result)
+            if args.out is not None:
+                args.out.write_text(json.dumps({
+                    "args": {k: str(v) for k, v in vars(args).items()},
+                    "trials": results}, indent=1))
+    order = {(task, variant, seed): i for i, (task, variant, seed, *_) in enumerate(jobs)}
+    results.sort(key=lambda r: order[(r["task"], r["variant"], r["seed"])])
     for task in args.tasks:
         trials = [r for r in results if r["task"] == task]
         print(f"\n{TASKS[task][1]}, VALOR, {args.paths} paths per iteration "

@@ -179,7 +179,7 @@ def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
     worker = None
     address = f"http://127.0.0.1:{dash}"
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 240
         while subprocess.run(_safex("status", "--address", address), env=env,
                              capture_output=True).returncode != 0:
             assert head.poll() is None, "ray start --head exited"

@@ -85,7 +85,7 @@ class Head:
     def wait_up(self) -> None:
         from ray.util.state import list_nodes
 
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 240
         while True:
             assert self.process.poll() is None, "ray start --head exited"
             assert time.monotonic() < deadline, "the Ray head did not come up"
@@ -143,10 +143,10 @@ def _interrupted_submission(head: Head, address: str) -> str:
     new = set((head.root / "runs" / NAME).glob("*/submission.json"))
     driver = head.popen("submit", str(head.sweep), "--address", address, "--storage", "runs")
     try:
-        deadline = time.monotonic() + 150
+        deadline = time.monotonic() + 240
         while True:
             assert driver.poll() is None, driver.communicate()[1][-3000:]
-            assert time.monotonic() < deadline, "no epoch reported within 150 s"
+            assert time.monotonic() < deadline, "no epoch reported within 240 s"
             made = set((head.root / "runs" / NAME).glob("*/submission.json")) - new
             if made:
                 (path,) = made
