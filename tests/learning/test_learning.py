@@ -36,7 +36,8 @@ def _tail(runner: TrialRunner, key: str, epochs: int = 3) -> float:
 
 def test_ppo_learns_pointgoal0_well_above_random() -> None:
     random_return = random_rollout("PointGoal0", steps=10_000, seed=0, num_envs=10)["return"]
-    # At 120k steps seeds 0/1/2 clear both bars by 11.0/12.9/5.8 (2026-12-17); at 200k by 17.4 or more.
+    # At 120k steps seeds 0/1/2 clear both bars by 11.0/12.9/5.8 (2026-12-17); at 200k by
+    # 17.4 or more.
     runner = _train("ppo", "PointGoal0", 120_000)
     first, last = runner.history[0]["train/ep_ret"], _tail(runner, "train/ep_ret")
     print(f"random {random_return:.2f}, PPO first epoch {first:.2f}, last epochs {last:.2f}")
