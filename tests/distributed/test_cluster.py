@@ -141,9 +141,15 @@ def _free_port() -> int:
 
 
 def _ray_start(tmp_path: pathlib.Path, env: dict[str, str], *args: str) -> subprocess.Popen:
+    """`ray start --block` on loopback. Each node's dashboard agent gets a free port of its
+    own: on Ray's fixed default (52365) a node still shutting down from an earlier test, or
+    another Ray on the host, leaves the new head's agent without its HTTP server, and then
+    every job submission fails with "No available agent"."""
     ray_bin = str(pathlib.Path(sys.executable).with_name("ray"))
     return subprocess.Popen([ray_bin, "start", "--block", "--node-ip-address=127.0.0.1",
-                             "--disable-usage-stats", *args], cwd=tmp_path, env=env,
+                             "--disable-usage-stats",
+                             f"--dashboard-agent-listen-port={_free_port()}", *args],
+                            cwd=tmp_path, env=env,
                             start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
 

@@ -72,6 +72,7 @@ class Head:
         self.process = subprocess.Popen(
             [ray_bin, "start", "--head", "--block", "--node-ip-address=127.0.0.1",
              "--disable-usage-stats", f"--port={self.gcs}", "--include-dashboard=true",
+             f"--dashboard-agent-listen-port={_free_port()}",  # see test_cluster._ray_start
              "--dashboard-host=127.0.0.1", f"--dashboard-port={self.dash}", "--num-cpus=2"],
             cwd=root, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL)
