@@ -24,14 +24,13 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from test_cluster import _free_port, _safex, _stop
+from test_cluster import _free_port, _ray_start, _safex, _stop
 
 from safex.eval.leaderboard import run_table
 from safex.eval.references import default_reference
@@ -68,14 +67,9 @@ class Head:
                if k not in ("RAY_ADDRESS", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}
         env["RAY_TMPDIR"] = ray_tmp  # `auto` reads $RAY_TMPDIR/ray/ray_current_cluster
         self.env = env
-        ray_bin = str(pathlib.Path(sys.executable).with_name("ray"))
-        self.process = subprocess.Popen(
-            [ray_bin, "start", "--head", "--block", "--node-ip-address=127.0.0.1",
-             "--disable-usage-stats", f"--port={self.gcs}", "--include-dashboard=true",
-             f"--dashboard-agent-listen-port={_free_port()}",  # see test_cluster._ray_start
-             "--dashboard-host=127.0.0.1", f"--dashboard-port={self.dash}", "--num-cpus=2"],
-            cwd=root, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL)
+        self.process = _ray_start(root, env, "--head", f"--port={self.gcs}",
+                                  "--include-dashboard=true", "--dashboard-host=127.0.0.1",
+                                  f"--dashboard-port={self.dash}", "--num-cpus=2")
         self.node_id = ""
         self.sweep = root / f"{NAME}.yaml"
         self.sweep.write_text(SWEEP.format(name=NAME, steps=EPOCHS * 1000,
