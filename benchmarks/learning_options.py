@@ -32,9 +32,13 @@ P_D ≈ 0.86 and the qualitative claims.
 
 Run: `nice -n 15 python benchmarks/learning_options.py [--tasks point halfcheetah]
 [--variants curriculum uniform] [--seeds 0 10] [--paths 100] [--iterations 5000]
-[--trial-minutes M] [--jobs 2] [--set KEY=VALUE ...]
+[--trial-minutes M] [--jobs 2] [--set KEY=VALUE ...] [--checkpoint-dir DIR]
 [--out results.json]`. Trials run `--jobs` at a time, the curriculum and uniform trial of
-one seed side by side so they meet the same load; each uses one torch thread.
+one seed side by side so they meet the same load; each uses one torch thread. With
+`--checkpoint-dir`, a budget longer than one sitting is run in parts: each trial is saved
+every `--checkpoint-every` iterations and at its end, and a later run with the same
+arguments continues it (the trial is seeded end to end, so the parts add up to the
+uninterrupted run).
 """
 
 from __future__ import annotations
@@ -74,14 +78,16 @@ def trial_spec(task: str, curriculum: bool) -> Any:
     raise LookupError(f"no valor trial with K={K_MAX}, curriculum={curriculum} on {env}")
 
 
-def run(job: tuple[str, str, int, int, int, float, dict[str, Any]]) -> dict[str, Any]:
+def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, int]
+        ) -> dict[str, Any]:
     import torch
 
     from safex.config.trial import TrialSpec
+    from safex.core.checkpoint import load_checkpoint, save_checkpoint
     from safex.orchestration.trial import TrialRunner
 
     torch.set_num_threads(1)
-    task, variant, seed, paths, iterations, minutes, overrides = job
+    task, variant, seed, paths, iterations, minutes, overrides, ckpt_dir, every = job
     base = trial_spec(task, variant == "curriculum")
     horizon = TASKS[task][2]
     if paths % base.envs_per_worker:
@@ -92,24 +98,46 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any]]) -> dict[str,
                      envs_per_worker=base.envs_per_worker,
                      config={**base.config, **overrides})
     name = f"{task}/{variant}/s{seed}"
+    ckpt = (pathlib.Path(ckpt_dir) / f"{task}-{variant}-s{seed}.pt"
+            if ckpt_dir is not None else None)
     runner = TrialRunner(spec)
-    start, cpu0 = time.monotonic(), time.process_time()
     rows: list[dict[str, float]] = []
+    wall0 = cpu_before = 0.0
+    if ckpt is not None and ckpt.exists():
+        saved = load_checkpoint(ckpt)
+        runner.load_state_dict(saved["trial"])  # refuses a checkpoint of another trial
+        rows = [dict(r) for r in saved["rows"]]
+        wall0, cpu_before = float(saved["wall_s"]), float(saved["cpu_s"])
+        print(f"{name:<26} resumed {ckpt} at iteration {len(rows)}", flush=True)
+    start, cpu0 = time.monotonic(), time.process_time()
+
+    def save() -> None:
+        if ckpt is not None:
+            save_checkpoint(ckpt, {"trial": runner.state_dict(), "rows": rows,
+                                   "wall_s": wall0 + time.monotonic() - start,
+                                   "cpu_s": cpu_before + time.process_time() - cpu0})
+
     k = float(runner.learner.algorithm.k)  # the K this iteration samples its contexts from
-    while not runner.done and time.monotonic() - start < 60.0 * minutes:
-        m = runner.run_epoch()
-        row = {"K": k, "K_next": m["options/K"], "log_p": m["options/log_p"],
-               "accuracy": m["options/accuracy"], "epoch_s": m["perf/epoch_s"],
-               "wall_s": time.monotonic() - start}
-        rows.append(row)
-        k = m["options/K"]
-        print(f"{name:<26} it {len(rows):>5}  K {int(row['K']):>2}  "
-              f"log_p {row['log_p']:8.3f}  acc {row['accuracy']:.3f}  "
-              f"{row['epoch_s']:5.2f} s", flush=True)
-    runner.shutdown()
+    try:
+        while not runner.done and time.monotonic() - start < 60.0 * minutes:
+            m = runner.run_epoch()
+            row = {"K": k, "K_next": m["options/K"], "log_p": m["options/log_p"],
+                   "accuracy": m["options/accuracy"], "epoch_s": m["perf/epoch_s"],
+                   "wall_s": wall0 + time.monotonic() - start}
+            rows.append(row)
+            k = m["options/K"]
+            print(f"{name:<26} it {len(rows):>5}  K {int(row['K']):>2}  "
+                  f"log_p {row['log_p']:8.3f}  acc {row['accuracy']:.3f}  "
+                  f"{row['epoch_s']:5.2f} s", flush=True)
+            if len(rows) % every == 0:
+                save()
+        save()
+    finally:
+        runner.shutdown()
     return {"task": task, "variant": variant, "seed": seed, "paths": paths,
             "config": {**base.config, **overrides}, "rows": rows,
-            "wall_s": time.monotonic() - start, "cpu_s": time.process_time() - cpu0}
+            "wall_s": wall0 + time.monotonic() - start,
+            "cpu_s": cpu_before + time.process_time() - cpu0}
 
 
 def summarise(r: dict[str, Any]) -> dict[str, Any]:
@@ -139,6 +167,12 @@ def main() -> None:
                              "decoder_steps=10; repeatable")
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="write every trial's per-iteration K, log_p, accuracy here")
+    parser.add_argument("--checkpoint-dir", default=None,
+                        help="save each trial here (TASK-VARIANT-sSEED.pt) and continue it "
+                             "from there when the file exists: --iterations is the total, "
+                             "--trial-minutes this run's share")
+    parser.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                        help="iterations between checkpoints (default 10)")
     args = parser.parse_args()
     overrides = {}
     for item in args.set:
@@ -146,8 +180,13 @@ def main() -> None:
         if not sep or not key:
             parser.error(f"--set {item!r}: expected KEY=VALUE")
         overrides[key] = yaml.safe_load(value)
-    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes, overrides)
+    if args.checkpoint_every < 1:
+        parser.error(f"--checkpoint-every {args.checkpoint_every}: must be >= 1")
+    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes, overrides,
+             args.checkpoint_dir, args.checkpoint_every)
             for task in args.tasks for seed in args.seeds for variant in args.variants]
+    if args.out is not None:  # fail now, not after the first trial's hours
+        args.out.parent.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         # Written after every trial: hours of runs are not lost to a later one's failure.
