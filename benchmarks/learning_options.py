@@ -111,11 +111,16 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
         print(f"{name:<26} resumed {ckpt} at iteration {len(rows)}", flush=True)
     start, cpu0 = time.monotonic(), time.process_time()
 
+    def wall_s() -> float:  # over all parts of the trial
+        return wall0 + time.monotonic() - start
+
+    def cpu_s() -> float:
+        return cpu_before + time.process_time() - cpu0
+
     def save() -> None:
         if ckpt is not None:
             save_checkpoint(ckpt, {"trial": runner.state_dict(), "rows": rows,
-                                   "wall_s": wall0 + time.monotonic() - start,
-                                   "cpu_s": cpu_before + time.process_time() - cpu0})
+                                   "wall_s": wall_s(), "cpu_s": cpu_s()})
 
     k = float(runner.learner.algorithm.k)  # the K this iteration samples its contexts from
     try:
@@ -123,7 +128,7 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
             m = runner.run_epoch()
             row = {"K": k, "K_next": m["options/K"], "log_p": m["options/log_p"],
                    "accuracy": m["options/accuracy"], "epoch_s": m["perf/epoch_s"],
-                   "wall_s": wall0 + time.monotonic() - start}
+                   "wall_s": wall_s()}
             rows.append(row)
             k = m["options/K"]
             print(f"{name:<26} it {len(rows):>5}  K {int(row['K']):>2}  "
@@ -131,13 +136,13 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
                   f"{row['epoch_s']:5.2f} s", flush=True)
             if len(rows) % every == 0:
                 save()
-        save()
+        if len(rows) % every:  # the last iterations since the periodic save
+            save()
     finally:
         runner.shutdown()
     return {"task": task, "variant": variant, "seed": seed, "paths": paths,
             "config": {**base.config, **overrides}, "rows": rows,
-            "wall_s": wall0 + time.monotonic() - start,
-            "cpu_s": cpu_before + time.process_time() - cpu0}
+            "wall_s": wall_s(), "cpu_s": cpu_s()}
 
 
 def summarise(r: dict[str, Any]) -> dict[str, Any]:
