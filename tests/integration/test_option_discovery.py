@@ -206,6 +206,22 @@ def test_overlap_and_resume_keep_the_decoder_and_curriculum_exact(algo: str, tmp
     assert without_perf(last) == strip[0][2]
 
 
+def test_resume_on_a_gymnasium_locomotion_task_is_exact(tmp_path) -> None:
+    """HalfCheetah is Gymnasium's env under our wrapper: its episodes' physics and reset
+    noise are in the checkpoint too, so the resumed epoch is the uninterrupted one."""
+    spec = TrialSpec(algo="valor", env="safex/OptionHalfCheetah-v0", seed=4,
+                     total_steps=3 * 2 * 250, steps_per_epoch=2 * 250, envs_per_worker=1,
+                     config={**TINY, "curriculum": False})
+    straight = TrialRunner(spec)
+    want = [straight.run_epoch() for _ in range(3)][2]
+    straight.shutdown()
+    resumed = resumed_after(spec, 2, tmp_path)
+    assert resumed.executor.workers[0].envs.restorable
+    got = resumed.run_epoch()
+    resumed.shutdown()
+    assert without_perf(got) == without_perf(want)
+
+
 @pytest.mark.slow
 def test_valor_learns_two_distinguishable_options_on_the_point_task() -> None:
     # Uniform contexts, K = 2: at the start the decoder guesses (accuracy ~0.5); VALOR's

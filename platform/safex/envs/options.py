@@ -116,6 +116,26 @@ class RewardFreeEnv(gym.Wrapper):
                 "y": 0.0 if self.planar else float(data.qpos[1])}
         return obs, reward, terminated, truncated, info
 
+    def get_state(self) -> dict[str, Any]:
+        """MuJoCo's integration state, the reset RNG and the time limit's step count: what
+        a checkpointed trial needs to continue these episodes exactly (the Gymnasium env
+        itself exports none of it)."""
+        from safex.envs.physics import physics_state  # not at import: MUJOCO_GL first
+
+        base = self.env.unwrapped
+        return {"physics": physics_state(base.model, base.data),
+                "rng": base.np_random.bit_generator.state,
+                "elapsed_steps": self.env.get_wrapper_attr("_elapsed_steps")}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        from safex.envs.physics import restore_physics
+
+        base = self.env.unwrapped
+        restore_physics(base.model, base.data, state["physics"])
+        base.np_random.bit_generator.state = state["rng"]
+        elapsed = state["elapsed_steps"]
+        self.env.set_wrapper_attr("_elapsed_steps", None if elapsed is None else int(elapsed))
+
 
 def _cheetah(**kwargs: Any) -> gym.Env:
     return RewardFreeEnv("HalfCheetah-v5", planar=True, **kwargs)
