@@ -38,7 +38,9 @@ one seed side by side so they meet the same load; each uses one torch thread. Wi
 `--checkpoint-dir`, a budget longer than one sitting is run in parts: each trial is saved
 every `--checkpoint-every` iterations and at its end, and a later run with the same
 arguments continues it (the trial is seeded end to end, so the parts add up to the
-uninterrupted run).
+uninterrupted run). `--report RESULTS` prints the report of a finished run's `--out` file
+again, with the iteration each K was first sampled at and K·exp(E[log P_D]) per `--window`
+iterations, the figures benchmarks/README quotes.
 """
 
 from __future__ import annotations
@@ -178,7 +180,20 @@ def main() -> None:
                              "--trial-minutes this run's share")
     parser.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
                         help="iterations between checkpoints (default 10)")
+    parser.add_argument("--window", type=int, default=50, metavar="N",
+                        help="iterations per window of the report's K·e^logp means")
+    parser.add_argument("--report", type=pathlib.Path, default=None, metavar="RESULTS",
+                        help="print the report of a results file written by --out; run nothing")
     args = parser.parse_args()
+    if args.window < 1:
+        parser.error(f"--window {args.window}: must be >= 1")
+    if args.report is not None:
+        try:
+            results = json.loads(args.report.read_text())["trials"]
+        except (OSError, ValueError, KeyError) as err:
+            parser.error(f"--report {args.report}: not a results file of --out ({err})")
+        print_report(results, args.window)
+        return
     overrides = {}
     for item in args.set:
         key, sep, value = item.partition("=")
@@ -201,14 +216,35 @@ def main() -> None:
                 args.out.write_text(json.dumps({
                     "args": {k: str(v) for k, v in vars(args).items()},
                     "trials": results}, indent=1))
-    order = {(task, variant, seed): i for i, (task, variant, seed, *_) in enumerate(jobs)}
-    results.sort(key=lambda r: order[(r["task"], r["variant"], r["seed"])])
-    for task in args.tasks:
-        trials = [r for r in results if r["task"] == task]
-        print(f"\n{TASKS[task][1]}, VALOR, {args.paths} paths per iteration "
-              f"({args.paths * TASKS[task][2]:,} steps), settings of "
-              f"experiments/options/{TASKS[task][0]} with overrides {overrides}: "
-              f"{trials[0]['config']}")
+    print_report(results, args.window)
+
+
+def stages(rows: list[dict[str, float]]) -> list[tuple[int, int]]:
+    """(first iteration sampled at K, K) for each K the trial's contexts were drawn from."""
+    out: list[tuple[int, int]] = []
+    for i, row in enumerate(rows):
+        if not out or int(row["K"]) != out[-1][1]:
+            out.append((i + 1, int(row["K"])))
+    return out
+
+
+def windows(rows: list[dict[str, float]], size: int) -> list[tuple[int, int, float]]:
+    """(first, last iteration, mean K·e^E[log P_D]) over consecutive windows of `size`."""
+    return [(i + 1, min(i + size, len(rows)),
+             statistics.fmean(r["K"] * math.exp(r["log_p"]) for r in rows[i:i + size]))
+            for i in range(0, len(rows), size)]
+
+
+def print_report(results: list[dict[str, Any]], window: int) -> None:
+    """Per task: a sampled learning curve, per trial its summary, the iterations where K
+    grew and the contexts told apart per window, then the means over seeds."""
+    for task in dict.fromkeys(r["task"] for r in results):
+        trials = sorted((r for r in results if r["task"] == task),
+                        key=lambda r: (VARIANTS.index(r["variant"]), r["seed"]))
+        paths = trials[0]["paths"]
+        print(f"\n{TASKS[task][1]}, VALOR, {paths} paths per iteration "
+              f"({paths * TASKS[task][2]:,} steps), settings of experiments/options/"
+              f"{TASKS[task][0]} and overrides: {trials[0]['config']}")
         reached = min(len(r["rows"]) for r in trials)
         step = max(1, reached // 15)
         header = "  ".join(f"{r['variant'][:4]}/s{r['seed']:<3} K  log_p   acc"
@@ -226,14 +262,21 @@ def main() -> None:
                   f"{s['K_max_at'] or '-':>9}{s['log_p']:>8.3f}{s['accuracy']:>7.3f}"
                   f"{s['effective']:>10.2f}{s['s_per_it']:>7.2f}{s['wall_min']:>9.1f}"
                   f"{s['cpu_min']:>8.1f}")
-        for variant in args.variants:
+        for r in trials:
+            rows = r["rows"]
+            last = rows[-100:]
+            print(f"{r['variant']}/s{r['seed']}: K (first iteration at it) "
+                  + ", ".join(f"{k} ({i})" for i, k in stages(rows))
+                  + f"; accuracy over the last {len(last)}: "
+                  f"{statistics.fmean(x['accuracy'] for x in last):.2f}")
+            print(f"  K·e^logp per {window} iterations: " + " ".join(
+                f"{a}-{b}:{e:.1f}" for a, b, e in windows(rows, window)))
+        for variant in dict.fromkeys(r["variant"] for r in trials):
             ss = [summarise(r) for r in trials if r["variant"] == variant]
-            if ss:
-                print(f"{variant:<11} mean over seeds: K {statistics.fmean(s['K'] for s in ss):.1f}"
-                      f", log_p {statistics.fmean(s['log_p'] for s in ss):.3f}, accuracy "
-                      f"{statistics.fmean(s['accuracy'] for s in ss):.3f}, K·e^logp "
-                      f"{statistics.fmean(s['effective'] for s in ss):.2f}")
-
+            print(f"{variant:<11} mean over seeds: K {statistics.fmean(s['K'] for s in ss):.1f}"
+                  f", log_p {statistics.fmean(s['log_p'] for s in ss):.3f}, accuracy "
+                  f"{statistics.fmean(s['accuracy'] for s in ss):.3f}, K·e^logp "
+                  f"{statistics.fmean(s['effective'] for s in ss):.2f}")
 
 if __name__ == "__main__":
     main()
