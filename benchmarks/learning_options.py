@@ -236,8 +236,8 @@ def windows(rows: list[dict[str, float]], size: int) -> list[tuple[int, int, flo
 
 
 def print_report(results: list[dict[str, Any]], window: int) -> None:
-    """Per task: a sampled learning curve, per trial its summary, the iterations where K
-    grew and the contexts told apart per window, then the means over seeds."""
+    """Per task: a sampled learning curve, per trial its summary, the iteration each K was
+    first sampled at and the contexts told apart per window, then the means over seeds."""
     for task in dict.fromkeys(r["task"] for r in results):
         trials = sorted((r for r in results if r["task"] == task),
                         key=lambda r: (VARIANTS.index(r["variant"]), r["seed"]))
@@ -277,6 +277,7 @@ def print_report(results: list[dict[str, Any]], window: int) -> None:
                   f", log_p {statistics.fmean(s['log_p'] for s in ss):.3f}, accuracy "
                   f"{statistics.fmean(s['accuracy'] for s in ss):.3f}, K·e^logp "
                   f"{statistics.fmean(s['effective'] for s in ss):.2f}")
+
 
 if __name__ == "__main__":
     main()
