@@ -147,6 +147,11 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
             "wall_s": wall_s(), "cpu_s": cpu_s()}
 
 
+def told_apart(rows: list[dict[str, float]]) -> float:
+    """Mean K·exp(E[log P_D]) over the rows: the contexts the decoder tells apart."""
+    return statistics.fmean(r["K"] * math.exp(r["log_p"]) for r in rows)
+
+
 def summarise(r: dict[str, Any]) -> dict[str, Any]:
     rows = r["rows"]
     last = rows[-5:]
@@ -154,7 +159,7 @@ def summarise(r: dict[str, Any]) -> dict[str, Any]:
     reached = next((i + 1 for i, x in enumerate(rows) if x["K"] >= K_MAX), None)
     return {"iterations": len(rows), "K": last[-1]["K_next"], "K_max_at": reached,
             "log_p": log_p, "accuracy": statistics.fmean(x["accuracy"] for x in last),
-            "effective": statistics.fmean(x["K"] * math.exp(x["log_p"]) for x in last),
+            "effective": told_apart(last),
             "s_per_it": statistics.median(x["epoch_s"] for x in rows[1:] or rows),
             "wall_min": r["wall_s"] / 60, "cpu_min": r["cpu_s"] / 60}
 
@@ -230,8 +235,7 @@ def stages(rows: list[dict[str, float]]) -> list[tuple[int, int]]:
 
 def windows(rows: list[dict[str, float]], size: int) -> list[tuple[int, int, float]]:
     """(first, last iteration, mean K·e^E[log P_D]) over consecutive windows of `size`."""
-    return [(i + 1, min(i + size, len(rows)),
-             statistics.fmean(r["K"] * math.exp(r["log_p"]) for r in rows[i:i + size]))
+    return [(i + 1, min(i + size, len(rows)), told_apart(rows[i:i + size]))
             for i in range(0, len(rows), size)]
 
 
