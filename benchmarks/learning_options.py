@@ -8,10 +8,11 @@ K = 64. Every setting but the budget is read from `experiments/options/point.yam
 `experiments/options/locomotion.yaml` (the `valor` trials, K = 64, curriculum on / off), so
 the benchmark and the sweeps cannot drift apart: the §4.8.2 defaults (γ 0.97, Adam 10⁻³,
 β 10⁻³, LSTM(64) → MLP(32) policy with 32-dim context embeddings, the bidirectional LSTM(64)
-decoder over the 10 deltas of 11 spaced states), 10 envs per worker. The thesis's budget,
-1000 paths per iteration for 5000 iterations, does not fit a 2-core machine: `--paths` sets
-the paths per iteration (a multiple of the 10 envs) and `--iterations` / `--trial-minutes`
-the length; a trial stops at whichever comes first.
+decoder over the 10 deltas of 11 spaced states), 10 envs per worker (`--envs` batches the
+same paths wider: one policy call per step for all of them, 1.7x faster on HalfCheetah at
+50). The thesis's budget, 1000 paths per iteration for 5000 iterations, does not fit a
+2-core machine: `--paths` sets the paths per iteration (a multiple of the envs) and
+`--iterations` / `--trial-minutes` the length; a trial stops at whichever comes first.
 
 Prints, live and per trial, every iteration's K (the K its contexts were drawn from; the
 curriculum's step after the iteration, `options/K`, sets the next one), E[log P_D(c|τ)]
@@ -31,8 +32,8 @@ numeric values off its figures (the extracted thesis has none), only the thresho
 P_D ≈ 0.86 and the qualitative claims.
 
 Run: `nice -n 15 python benchmarks/learning_options.py [--tasks point halfcheetah]
-[--variants curriculum uniform] [--seeds 0 10] [--paths 100] [--iterations 5000]
-[--trial-minutes M] [--jobs 2] [--set KEY=VALUE ...] [--checkpoint-dir DIR]
+[--variants curriculum uniform] [--seeds 0 10] [--paths 100] [--envs 10]
+[--iterations 5000] [--trial-minutes M] [--jobs 2] [--set KEY=VALUE ...] [--checkpoint-dir DIR]
 [--out results.json]`. Trials run `--jobs` at a time, the curriculum and uniform trial of
 one seed side by side so they meet the same load; each uses one torch thread. With
 `--checkpoint-dir`, a budget longer than one sitting is run in parts: each trial is saved
@@ -80,8 +81,8 @@ def trial_spec(task: str, curriculum: bool) -> Any:
     raise LookupError(f"no valor trial with K={K_MAX}, curriculum={curriculum} on {env}")
 
 
-def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, int]
-        ) -> dict[str, Any]:
+def run(job: tuple[str, str, int, int, int | None, int, float, dict[str, Any], str | None,
+                  int]) -> dict[str, Any]:
     import torch
 
     from safex.config.trial import TrialSpec
@@ -89,16 +90,16 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
     from safex.orchestration.trial import TrialRunner
 
     torch.set_num_threads(1)
-    task, variant, seed, paths, iterations, minutes, overrides, ckpt_dir, every = job
+    task, variant, seed, paths, envs, iterations, minutes, overrides, ckpt_dir, every = job
     base = trial_spec(task, variant == "curriculum")
     horizon = TASKS[task][2]
-    if paths % base.envs_per_worker:
-        raise ValueError(f"--paths {paths}: a multiple of {base.envs_per_worker} envs")
+    envs = envs or base.envs_per_worker
+    if paths % envs:
+        raise ValueError(f"--paths {paths}: a multiple of {envs} envs")
     batch = paths * horizon
     spec = TrialSpec(algo=base.algo, env=base.env, seed=seed, total_steps=batch * iterations,
                      steps_per_epoch=batch, num_workers=base.num_workers,
-                     envs_per_worker=base.envs_per_worker,
-                     config={**base.config, **overrides})
+                     envs_per_worker=envs, config={**base.config, **overrides})
     name = f"{task}/{variant}/s{seed}"
     ckpt = (pathlib.Path(ckpt_dir) / f"{task}-{variant}-s{seed}.pt"
             if ckpt_dir is not None else None)
@@ -142,7 +143,7 @@ def run(job: tuple[str, str, int, int, int, float, dict[str, Any], str | None, i
             save()
     finally:
         runner.shutdown()
-    return {"task": task, "variant": variant, "seed": seed, "paths": paths,
+    return {"task": task, "variant": variant, "seed": seed, "paths": paths, "envs": envs,
             "config": {**base.config, **overrides}, "rows": rows,
             "wall_s": wall_s(), "cpu_s": cpu_s()}
 
@@ -170,6 +171,10 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 10])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument("--paths", type=int, default=100, help="paths per iteration")
+    parser.add_argument("--envs", type=int, default=None, metavar="N",
+                        help="envs the worker steps at once (default: the sweep file's, 10); "
+                             "the same paths, batched wider: --envs equal to --paths samples "
+                             "each iteration in one episode-long chunk")
     parser.add_argument("--iterations", type=int, default=5000)
     parser.add_argument("--trial-minutes", type=float, default=float("inf"),
                         help="stop each trial after this wall time (default: no limit)")
@@ -207,8 +212,10 @@ def main() -> None:
         overrides[key] = yaml.safe_load(value)
     if args.checkpoint_every < 1:
         parser.error(f"--checkpoint-every {args.checkpoint_every}: must be >= 1")
-    jobs = [(task, variant, seed, args.paths, args.iterations, args.trial_minutes, overrides,
-             args.checkpoint_dir, args.checkpoint_every)
+    if args.envs is not None and (args.envs < 1 or args.paths % args.envs):
+        parser.error(f"--envs {args.envs}: must divide --paths {args.paths}")
+    jobs = [(task, variant, seed, args.paths, args.envs, args.iterations, args.trial_minutes,
+             overrides, args.checkpoint_dir, args.checkpoint_every)
             for task in args.tasks for seed in args.seeds for variant in args.variants]
     if args.out is not None:  # fail now, not after the first trial's hours
         args.out.parent.mkdir(parents=True, exist_ok=True)
