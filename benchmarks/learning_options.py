@@ -252,9 +252,9 @@ def print_report(results: list[dict[str, Any]], window: int) -> None:
     for task in dict.fromkeys(r["task"] for r in results):
         trials = sorted((r for r in results if r["task"] == task),
                         key=lambda r: (VARIANTS.index(r["variant"]), r["seed"]))
-        paths = trials[0]["paths"]
+        paths, envs = trials[0]["paths"], trials[0].get("envs", 10)  # older files: 10
         print(f"\n{TASKS[task][1]}, VALOR, {paths} paths per iteration "
-              f"({paths * TASKS[task][2]:,} steps), settings of experiments/options/"
+              f"({paths * TASKS[task][2]:,} steps) on {envs} envs, settings of experiments/options/"
               f"{TASKS[task][0]} and overrides: {trials[0]['config']}")
         reached = min(len(r["rows"]) for r in trials)
         step = max(1, reached // 15)
