@@ -41,6 +41,11 @@ from typing import Any, Literal
 __all__ = ["CPOCase", "CPOStep", "cpo_direction"]
 
 CPOCase = Literal["inactive", "active", "infeasible_recovery"]
+#: B below this fraction of 2δ counts as 0: the plane touches the trust region at one point.
+TANGENT_RTOL = 1e-12
+#: A = q − r²/s below this fraction of q counts as 0 (g and b parallel in the H⁻¹ metric,
+#: cos² > 1 − 10⁻⁴): moving along the plane gains a negligible √(AB) of reward.
+ALIGNED_RTOL = 1e-4
 
 
 @dataclass(frozen=True)
@@ -111,7 +116,9 @@ def cpo_direction(
         return result(H_inv_b * 0.0, "infeasible_recovery", 0.0, 0.0)
 
     B = 2.0 * delta - c * c / s
-    if B <= 0.0:
+    # Tangent plane (B = 0 up to the rounding of c²/s): the single feasible point, whichever
+    # side of zero the last bits of B land on (they differ between CPUs).
+    if B <= TANGENT_RTOL * 2.0 * delta:
         if c < 0.0:  # trust region entirely inside the safe half-space
             return trust_region_step()
         nu = math.sqrt(2.0 * delta / s)  # eq. 6.14
@@ -135,7 +142,11 @@ def _solve_dual(
     q: float, r: float, s: float, c: float, delta: float, B: float
 ) -> tuple[float, float, bool]:
     """Theorem 2's piecewise dual for B > 0: returns (λ*, ν*, whether piece a won)."""
-    A = max(q - r * r / s, 0.0)  # clamp: inexact CG can break Cauchy–Schwarz slightly
+    A = q - r * r / s
+    # g ∥ b up to float32 and CG noise: A = 0, the closest point of the plane. A noise-level
+    # A > 0 would give λ = √(A/B) ≈ 0 and a full-length step along a noise direction.
+    if A <= ALIGNED_RTOL * q:
+        A = 0.0
     inf = math.inf
     # Λ_a = {λ ≥ 0: λc + r > 0}, Λ_b = {λ ≥ 0: λc + r ≤ 0}, as closed intervals or None.
     seg_a: tuple[float, float] | None
