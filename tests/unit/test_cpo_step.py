@@ -213,3 +213,28 @@ def test_rejects_bad_delta():
     hig, hib, *_ = solves(H, g, b)
     with pytest.raises(ValueError):
         cpo_direction(g, b, 0.0, hig, hib, 0.0)
+
+
+def test_tangent_plane_gives_one_step_whichever_side_the_rounding_of_b_lands():
+    """c²/s = 2δ is decided by the last bits of B, which differ between CPUs: c one ulp
+    either side of the tangent must give the same single feasible point."""
+    H, g, b, delta = instance(400)
+    hig, hib, _, _, s = solves(H, g, b)
+    tangent = np.sqrt(2 * delta * s)
+    for c in (np.nextafter(tangent, 0.0), tangent, np.nextafter(tangent, 1.0)):
+        step = cpo_direction(g, b, float(c), hig, hib, delta)
+        assert step.case == "infeasible_recovery"
+        np.testing.assert_allclose(step.x, -(tangent / s) * hib, rtol=1e-9)
+
+
+def test_gradients_parallel_up_to_noise_give_the_closest_point_of_the_plane():
+    """g = 1.5·b plus float32-sized noise: no reward is gained along the plane, so the step
+    is the plane's closest point, not a full-length move along the noise direction."""
+    H, _, b, delta = instance(401)
+    g = 1.5 * b + 1e-7 * np.random.default_rng(0).normal(size=b.shape)
+    hig, hib, _, _, s = solves(H, g, b)
+    c = 0.5 * np.sqrt(2 * delta * s)  # violated, the plane cuts the trust region
+    step = cpo_direction(g, b, c, hig, hib, delta)
+    assert step.case == "active"
+    np.testing.assert_allclose(step.x, -(c / s) * hib, rtol=1e-6)
+    assert step.expected_cost_change == pytest.approx(-c, rel=1e-9)
