@@ -27,6 +27,10 @@ plane: c²/(2s) is ½xᵀHx of the closest point of {bᵀx + c = 0}. Hence
   of the feasible solution as the feasible set shrinks to a point;
 * B > 0: the piecewise dual above.
 
+Both degenerate limits are decided with a relative tolerance, not at exactly 0, so the
+step does not depend on a CPU's rounding: B ≤ TANGENT_RTOL·2δ is the tangent plane (its
+single point), and A ≤ ALIGNED_RTOL·q is g ∥ b (A = 0: the plane's closest point).
+
 Array-agnostic: all scalar work is in Python floats and x is a linear combination of the
 given H⁻¹g, H⁻¹b, so 1-D numpy arrays and torch tensors both work and x comes back in
 the input's type, dtype and device (the CPO learner keeps everything in torch).
