@@ -167,6 +167,16 @@ def _stop(process: subprocess.Popen, timeout: float = 30) -> None:
         process.wait()
 
 
+def _alive_nodes(address: str) -> list:
+    """The cluster's ALIVE nodes by the dashboard's state API; none while it is not up."""
+    from ray.util.state import list_nodes
+
+    try:
+        return [n for n in list_nodes(address=address) if n.state == "ALIVE"]
+    except Exception:  # the dashboard is not serving yet
+        return []
+
+
 def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
         tmp_path: pathlib.Path) -> None:
     """A head (1 CPU) and a worker (2 CPUs and the custom resource sim_node) started with
@@ -185,17 +195,16 @@ def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
     worker = None
     address = f"http://127.0.0.1:{dash}"
     try:
+        # Waits poll in process: a `safex status` per poll costs seconds of CPU (imports),
+        # which the nodes starting beside it on 2 cores would lose.
         deadline = time.monotonic() + 240
-        while subprocess.run(_safex("status", "--address", address), env=env,
-                             capture_output=True).returncode != 0:
+        while len(_alive_nodes(address)) < 1:
             assert head.poll() is None, "ray start --head exited"
             assert time.monotonic() < deadline, "the Ray head did not come up"
             time.sleep(1)
         worker = _ray_start(tmp_path, env, f"--address=127.0.0.1:{gcs}", "--num-cpus=2",
                             "--resources", json.dumps({"sim_node": 2}))
-        from ray.util.state import list_nodes
-
-        while len(nodes := [n for n in list_nodes(address=address) if n.state == "ALIVE"]) < 2:
+        while len(nodes := _alive_nodes(address)) < 2:
             assert worker.poll() is None, "ray start (worker) exited"
             assert time.monotonic() < deadline, "the worker node did not join"
             time.sleep(1)
@@ -206,14 +215,15 @@ def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
                                    timeout=120)
         assert submitted.returncode == 0, submitted.stderr[-2000:]
         job = re.search(r"as Ray job (\S+)", submitted.stdout).group(1)
-        status = ""
+        from ray.job_submission import JobSubmissionClient
+
+        jobs = JobSubmissionClient(address)
         deadline = time.monotonic() + 400
-        while time.monotonic() < deadline:
-            status = subprocess.run(_safex("status", job, "--address", address), env=env,
-                                    capture_output=True, text=True).stdout
-            if re.search(r"status: (SUCCEEDED|FAILED|STOPPED)", status):
-                break
-            time.sleep(2)
+        while not jobs.get_job_status(job).is_terminal():
+            assert time.monotonic() < deadline, "the job did not end within 400 s"
+            time.sleep(1)
+        status = subprocess.run(_safex("status", job, "--address", address), env=env,
+                                capture_output=True, text=True).stdout
         logs = subprocess.run(_safex("logs", job, "--address", address), env=env,
                               capture_output=True, text=True).stdout
         assert "status: SUCCEEDED" in status, status + logs[-3000:]
