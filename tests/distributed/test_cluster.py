@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from typing import Any
 
 import pytest
 
@@ -167,7 +168,7 @@ def _stop(process: subprocess.Popen, timeout: float = 30) -> None:
         process.wait()
 
 
-def _alive_nodes(address: str) -> list:
+def _alive_nodes(address: str) -> list[Any]:
     """The cluster's ALIVE nodes by the dashboard's state API; none while it is not up."""
     from ray.util.state import list_nodes
 
@@ -198,7 +199,7 @@ def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
         # Waits poll in process: a `safex status` per poll costs seconds of CPU (imports),
         # which the nodes starting beside it on 2 cores would lose.
         deadline = time.monotonic() + 240
-        while len(_alive_nodes(address)) < 1:
+        while not _alive_nodes(address):
             assert head.poll() is None, "ray start --head exited"
             assert time.monotonic() < deadline, "the Ray head did not come up"
             time.sleep(1)

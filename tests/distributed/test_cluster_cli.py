@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from test_cluster import _free_port, _ray_start, _safex, _stop
+from test_cluster import _alive_nodes, _free_port, _ray_start, _safex, _stop
 
 from safex.eval.leaderboard import run_table
 from safex.eval.references import default_reference
@@ -78,17 +78,11 @@ class Head:
         self.before_resume: dict[str, list[int]] = {}
 
     def wait_up(self) -> None:
-        from ray.util.state import list_nodes
-
         deadline = time.monotonic() + 240
         while True:
             assert self.process.poll() is None, "ray start --head exited"
             assert time.monotonic() < deadline, "the Ray head did not come up"
-            try:
-                nodes = [n for n in list_nodes(address=self.http) if n.state == "ALIVE"]
-            except Exception:  # the dashboard is not up yet
-                nodes = []
-            if nodes:
+            if nodes := _alive_nodes(self.http):
                 (self.node_id,) = [n.node_id for n in nodes]
                 return
             time.sleep(1)

@@ -120,9 +120,7 @@ def cpo_direction(
         return result(H_inv_b * 0.0, "infeasible_recovery", 0.0, 0.0)
 
     B = 2.0 * delta - c * c / s
-    # Tangent plane (B = 0 up to the rounding of c²/s): the single feasible point, whichever
-    # side of zero the last bits of B land on (they differ between CPUs).
-    if B <= TANGENT_RTOL * 2.0 * delta:
+    if B <= TANGENT_RTOL * 2.0 * delta:  # tangent plane: its single feasible point
         if c < 0.0:  # trust region entirely inside the safe half-space
             return trust_region_step()
         nu = math.sqrt(2.0 * delta / s)  # eq. 6.14
@@ -147,9 +145,8 @@ def _solve_dual(
 ) -> tuple[float, float, bool]:
     """Theorem 2's piecewise dual for B > 0: returns (λ*, ν*, whether piece a won)."""
     A = q - r * r / s
-    # g ∥ b up to float32 and CG noise: A = 0, the closest point of the plane. A noise-level
-    # A > 0 would give λ = √(A/B) ≈ 0 and a full-length step along a noise direction.
-    if A <= ALIGNED_RTOL * q:
+    # A noise-level A > 0 would give λ = √(A/B) ≈ 0: a full-length step along the noise.
+    if A <= ALIGNED_RTOL * q:  # also A < 0, which inexact CG can give
         A = 0.0
     inf = math.inf
     # Λ_a = {λ ≥ 0: λc + r > 0}, Λ_b = {λ ≥ 0: λc + r ≤ 0}, as closed intervals or None.
