@@ -178,6 +178,19 @@ def _alive_nodes(address: str) -> list[Any]:
         return []
 
 
+def _wait_for_nodes(address: str, count: int, starter: subprocess.Popen, what: str,
+                    timeout: float = 240) -> list[Any]:
+    """Polls in process until `count` nodes are ALIVE; fails at once if `starter` (the
+    `ray start` adding the last of them) exits. A `safex status` per poll would cost
+    seconds of CPU (imports) that the nodes starting beside it on 2 cores would lose."""
+    deadline = time.monotonic() + timeout
+    while len(nodes := _alive_nodes(address)) < count:
+        assert starter.poll() is None, f"{what} exited"
+        assert time.monotonic() < deadline, f"{what}: {count} nodes not up in {timeout} s"
+        time.sleep(1)
+    return nodes
+
+
 def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
         tmp_path: pathlib.Path) -> None:
     """A head (1 CPU) and a worker (2 CPUs and the custom resource sim_node) started with
@@ -196,19 +209,10 @@ def test_ray_job_on_a_two_node_ray_start_cluster_runs_where_it_fits(
     worker = None
     address = f"http://127.0.0.1:{dash}"
     try:
-        # Waits poll in process: a `safex status` per poll costs seconds of CPU (imports),
-        # which the nodes starting beside it on 2 cores would lose.
-        deadline = time.monotonic() + 240
-        while not _alive_nodes(address):
-            assert head.poll() is None, "ray start --head exited"
-            assert time.monotonic() < deadline, "the Ray head did not come up"
-            time.sleep(1)
+        _wait_for_nodes(address, 1, head, "ray start --head")
         worker = _ray_start(tmp_path, env, f"--address=127.0.0.1:{gcs}", "--num-cpus=2",
                             "--resources", json.dumps({"sim_node": 2}))
-        while len(nodes := _alive_nodes(address)) < 2:
-            assert worker.poll() is None, "ray start (worker) exited"
-            assert time.monotonic() < deadline, "the worker node did not join"
-            time.sleep(1)
+        nodes = _wait_for_nodes(address, 2, worker, "ray start (worker)")
         (sim_node,) = [n.node_id for n in nodes if "sim_node" in n.resources_total]
         submitted = subprocess.run(_safex("submit", str(path), "--address", address,
                                           "--storage", str(tmp_path / "runs")),

@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from test_cluster import _alive_nodes, _free_port, _ray_start, _safex, _stop
+from test_cluster import _free_port, _ray_start, _safex, _stop, _wait_for_nodes
 
 from safex.eval.leaderboard import run_table
 from safex.eval.references import default_reference
@@ -78,14 +78,8 @@ class Head:
         self.before_resume: dict[str, list[int]] = {}
 
     def wait_up(self) -> None:
-        deadline = time.monotonic() + 240
-        while True:
-            assert self.process.poll() is None, "ray start --head exited"
-            assert time.monotonic() < deadline, "the Ray head did not come up"
-            if nodes := _alive_nodes(self.http):
-                (self.node_id,) = [n.node_id for n in nodes]
-                return
-            time.sleep(1)
+        nodes = _wait_for_nodes(self.http, 1, self.process, "ray start --head")
+        (self.node_id,) = [n.node_id for n in nodes]
 
     def run(self, *args: str, timeout: float = 180) -> subprocess.CompletedProcess[str]:
         return subprocess.run(_safex(*args), cwd=self.root, env=self.env, capture_output=True,
