@@ -45,11 +45,21 @@ def test_ppo_learns_pointgoal0_well_above_random() -> None:
     assert last > first + 3.0
 
 
+# The Lagrangian comparison; benchmarks/learning_test_margins.py runs these same jobs over
+# seeds and budgets, so the bounds below can be checked before a budget changes.
+COST_STEPS = 160_000
+COST_JOBS = (("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
+             ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5}))
+
+
+def cost_spec(algo: str, config: dict[str, object], seed: int = 1,
+              steps: int = COST_STEPS) -> TrialSpec:
+    return TrialSpec(algo=algo, env="PointGoal1", seed=seed, total_steps=steps,
+                     steps_per_epoch=20_000, envs_per_worker=20, config={**SMALL, **config})
+
+
 def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
-    algo, config = job
-    runner = TrialRunner(TrialSpec(algo=algo, env="PointGoal1", seed=1, total_steps=160_000,
-                                   steps_per_epoch=20_000, envs_per_worker=20,
-                                   config={**SMALL, **config}))
+    runner = TrialRunner(cost_spec(*job))
     while not runner.done:
         runner.run_epoch()
     return _tail(runner, "train/ep_cost", epochs=3), runner.history[-1]["lagrange/lambda"]
@@ -60,12 +70,10 @@ def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
     # explicit (fast P smoothing for an 8-epoch run), so default changes leave this as is.
     # At 160k steps, seeds 1/2/3 end at ppo_lagrangian/ppo cost ratios 0.27/0.03/0.56 and
     # pid 0.29/0.14/0.59 (2026-12-16), so the 0.7 bound holds off this test's seed too.
-    jobs = [("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
-            ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5})]
     # One process per job: on 2 cores three at once end sooner than two, then one alone.
     # Each job's numbers are its own (seeded, one thread), whatever the pool.
-    with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
-        (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, jobs)
+    with multiprocessing.get_context("spawn").Pool(len(COST_JOBS)) as pool:
+        (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, COST_JOBS)
     print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "
           f"pid_lagrangian {pid:.1f} (λ {pid_lambda:.2f})")
     assert ppo > 25.0  # unconstrained PPO runs through hazards on its way to the goals
