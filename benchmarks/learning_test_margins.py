@@ -46,7 +46,9 @@ def run_one(job: tuple[str, dict[str, object], int, int]) -> dict[str, object]:
     start = time.process_time()
     runner = TrialRunner(_test_module().cost_spec(algo, config, seed=seed, steps=steps))
     while not runner.done:
-        runner.run_epoch()
+        metrics = runner.run_epoch()
+        print(f"  {algo} s{seed} {int(metrics['time/env_steps']):>8,} steps "
+              f"{metrics['perf/epoch_s']:5.1f} s", file=sys.stderr, flush=True)
     history = runner.history
     rows = []
     for end in range(TAIL_EPOCHS, len(history) + 1):

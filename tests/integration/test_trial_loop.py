@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import threading
+
 import numpy as np
 import pytest
+import threadpoolctl
 import torch
 
 from safex.config.trial import TrialSpec
@@ -240,6 +244,28 @@ def test_overlap_starts_sampling_before_fitting() -> None:
         assert m["perf/fit_s"] > 0 and m["perf/update_s"] > 0 and m["perf/sample_s"] > 0
         assert m["perf/sps"] == pytest.approx(1000 / m["perf/epoch_s"])
 
+
+
+def test_the_sampler_thread_runs_torch_on_one_openmp_thread(monkeypatch) -> None:
+    """A new thread starts at OpenMP's default team size, whatever the thread that built
+    the trial set. Sampling in the thread pool must set its own: with a second team per
+    process spinning, three trials on 2 cores took 3.3x the CPU time (benchmarks/README)."""
+    assert (os.cpu_count() or 1) > 1, "one core: the default team is 1 and this cannot fail"
+    runner = TrialRunner(_spec(total_steps=2000))
+    worker = runner.executor.workers[0]
+    sample, seen = worker.sample, []
+
+    def recording_sample(steps: int) -> object:
+        teams = {i["internal_api"]: i["num_threads"] for i in threadpoolctl.threadpool_info()}
+        seen.append((threading.current_thread().name, teams.get("openmp")))
+        return sample(steps)
+
+    monkeypatch.setattr(worker, "sample", recording_sample)
+    runner.run_epoch()
+    runner.run_epoch()
+    runner.shutdown()
+    assert len(seen) == 2
+    assert all(name.startswith("safex-sampler") and team == 1 for name, team in seen), seen
 
 def test_normalize_obs_false_means_raw_observations_everywhere() -> None:
     """Sampling, learning and evaluation all see the raw observation when the algorithm

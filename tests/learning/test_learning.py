@@ -68,8 +68,9 @@ def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
 def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
     # A tight limit makes the multiplier act early; 60 episodes per tail estimate. Gains are
     # explicit (fast P smoothing for an 8-epoch run), so default changes leave this as is.
-    # At 160k steps, seeds 1/2/3 end at ppo_lagrangian/ppo cost ratios 0.27/0.03/0.56 and
-    # pid 0.29/0.14/0.59 (2026-12-16), so the 0.7 bound holds off this test's seed too.
+    # At 160k steps, seeds 1/2/3 end at ppo_lagrangian/ppo cost ratios 0.38/0.35/0.18 and
+    # pid 0.22/0.21/0.26 (2026-12-18, benchmarks/learning_test_margins.py), so the 0.7 bound
+    # holds off this test's seed too; at 120k the worst of the six is 0.48, at 100k 0.61.
     # One process per job: on 2 cores three at once end sooner than two, then one alone.
     # Each job's numbers are its own (seeded, one thread), whatever the pool.
     with multiprocessing.get_context("spawn").Pool(len(COST_JOBS)) as pool:

@@ -228,6 +228,8 @@ class LocalExecutor:
     own, at the cost of a second interpreter's start-up)."""
 
     def __init__(self, spec: TrialSpec, device: str = "cpu", sampler: str = "thread") -> None:
+        import torch
+
         from safex.algorithms import registry
         from safex.learners.learner import Learner
         from safex.workers.rollout import RolloutWorker
@@ -255,8 +257,12 @@ class LocalExecutor:
             self.shutdown()
             raise
         self.worker_restarts = 0
+        # A new thread starts at OpenMP's default team size, whatever the constructing
+        # thread set; with two teams per process spinning on 2 cores, a pool of three
+        # trials took 3.3x the CPU time of one thread each (benchmarks/README.md).
         self._pool = (None if self._process is not None
-                      else ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler"))
+                      else ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler",
+                                              initializer=torch.set_num_threads, initargs=(1,)))
         self._future: Future[list[Trajectory]] | None = None
         self._snapshot: list[dict[str, Any]] | None = None
 
