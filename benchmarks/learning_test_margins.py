@@ -11,7 +11,7 @@ history: at each epoch boundary, the tail cost (mean of that epoch and the two b
 multiplier, and the ratios the test bounds.
 
 Run: `python benchmarks/learning_test_margins.py [--seeds 1 2 3] [--steps 160000] [--jobs 2]`
-(~35 CPU-minutes for the defaults).
+(~9 CPU-minutes for the defaults).
 """
 
 from __future__ import annotations
