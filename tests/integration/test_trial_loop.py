@@ -249,7 +249,7 @@ def test_overlap_starts_sampling_before_fitting() -> None:
 def test_the_sampler_thread_runs_torch_on_one_openmp_thread(monkeypatch) -> None:
     """A new thread starts at OpenMP's default team size, whatever the thread that built
     the trial set. Sampling in the thread pool must set its own: with a second team per
-    process spinning, three trials on 2 cores took 3.3x the CPU time (benchmarks/README)."""
+    process spinning, three trials on 2 cores took 4.7x the CPU time (benchmarks/README)."""
     assert (os.cpu_count() or 1) > 1, "one core: the default team is 1 and this cannot fail"
     runner = TrialRunner(_spec(total_steps=2000))
     worker = runner.executor.workers[0]

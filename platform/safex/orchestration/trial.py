@@ -258,8 +258,8 @@ class LocalExecutor:
             raise
         self.worker_restarts = 0
         # A new thread starts at OpenMP's default team size, whatever the constructing
-        # thread set; with two teams per process spinning on 2 cores, a pool of three
-        # trials took 3.3x the CPU time of one thread each (benchmarks/README.md).
+        # thread set; with a second, spinning team per process, three trials at once on
+        # 2 cores took 4.7x the CPU time (777 against 165 s; benchmarks/README.md).
         self._pool = (None if self._process is not None
                       else ThreadPoolExecutor(max_workers=1, thread_name_prefix="safex-sampler",
                                               initializer=torch.set_num_threads, initargs=(1,)))
