@@ -25,7 +25,6 @@ import sys
 import time
 
 TEST_FILE = pathlib.Path(__file__).resolve().parents[1] / "tests" / "learning" / "test_learning.py"
-TAIL_EPOCHS = 3  # as the test's _tail
 
 
 def _test_module():
@@ -37,22 +36,20 @@ def _test_module():
 
 def run_one(job: tuple[str, dict[str, object], int, int]) -> dict[str, object]:
     """One algorithm and seed to `steps`: per epoch, env steps, tail cost and multiplier."""
-    import torch
-
     from safex.orchestration.trial import TrialRunner
 
-    torch.set_num_threads(1)
     algo, config, seed, steps = job
+    test = _test_module()
     start = time.process_time()
-    runner = TrialRunner(_test_module().cost_spec(algo, config, seed=seed, steps=steps))
+    runner = TrialRunner(test.cost_spec(algo, config, seed=seed, steps=steps))
     while not runner.done:
         metrics = runner.run_epoch()
         print(f"  {algo} s{seed} {int(metrics['time/env_steps']):>8,} steps "
               f"{metrics['perf/epoch_s']:5.1f} s", file=sys.stderr, flush=True)
     history = runner.history
     rows = []
-    for end in range(TAIL_EPOCHS, len(history) + 1):
-        tail = history[end - TAIL_EPOCHS:end]
+    for end in range(test.COST_TAIL_EPOCHS, len(history) + 1):
+        tail = history[end - test.COST_TAIL_EPOCHS:end]
         rows.append({"steps": int(tail[-1]["time/env_steps"]),
                      "cost": statistics.fmean(h["train/ep_cost"] for h in tail),
                      "lambda": float(tail[-1].get("lagrange/lambda", float("nan")))})
@@ -84,13 +81,14 @@ def main() -> None:
         for seed in args.seeds:
             ppo, lag, pid = (by[(a, seed)][i] for a in ("ppo", "ppo_lagrangian", "pid_lagrangian"))
             ratios = (lag["cost"] / ppo["cost"], pid["cost"] / ppo["cost"])
-            holds = (ppo["cost"] > 25.0 and min(lag["lambda"], pid["lambda"]) > 0.5
-                     and max(ratios) < 0.7)
+            holds = (ppo["cost"] > test.PPO_COST_ABOVE
+                     and min(lag["lambda"], pid["lambda"]) > test.LAMBDA_ABOVE
+                     and max(ratios) < test.COST_RATIO_BELOW)
             worst = max(worst, *ratios)
             print(f"{row['steps']:>8,}{seed:>5}{ppo['cost']:>7.1f}{lag['cost']:>7.1f}"
                   f"{pid['cost']:>7.1f}{ratios[0]:>9.2f}{ratios[1]:>9.2f}{lag['lambda']:>7.2f}"
                   f"{pid['lambda']:>7.2f}  {'hold' if holds else 'FAIL'}")
-        print(f"{'':>8} worst ratio over seeds {worst:.2f} (bound 0.7)")
+        print(f"{'':>8} worst ratio over seeds {worst:.2f} (bound {test.COST_RATIO_BELOW})")
     cpu = sum(r["cpu_s"] for r in results)
     print(f"CPU time: {cpu:.0f} s in all, {cpu / len(args.seeds):.0f} s per seed's three runs")
 

@@ -245,7 +245,6 @@ def test_overlap_starts_sampling_before_fitting() -> None:
         assert m["perf/sps"] == pytest.approx(1000 / m["perf/epoch_s"])
 
 
-
 def test_the_sampler_thread_runs_torch_on_one_openmp_thread(monkeypatch) -> None:
     """A new thread starts at OpenMP's default team size, whatever the thread that built
     the trial set. Sampling in the thread pool must set its own: with a second team per
@@ -266,6 +265,7 @@ def test_the_sampler_thread_runs_torch_on_one_openmp_thread(monkeypatch) -> None
     runner.shutdown()
     assert len(seen) == 2
     assert all(name.startswith("safex-sampler") and team == 1 for name, team in seen), seen
+
 
 def test_normalize_obs_false_means_raw_observations_everywhere() -> None:
     """Sampling, learning and evaluation all see the raw observation when the algorithm

@@ -48,6 +48,8 @@ def test_ppo_learns_pointgoal0_well_above_random() -> None:
 # The Lagrangian comparison; benchmarks/learning_test_margins.py runs these same jobs over
 # seeds and budgets, so the bounds below can be checked before a budget changes.
 COST_STEPS = 160_000
+COST_TAIL_EPOCHS = 3  # 60 episodes per tail estimate
+PPO_COST_ABOVE, LAMBDA_ABOVE, COST_RATIO_BELOW = 25.0, 0.5, 0.7
 COST_JOBS = (("ppo", {}), ("ppo_lagrangian", {"cost_limit": 5.0, "lagrangian_lr": 0.05}),
              ("pid_lagrangian", {"cost_limit": 5.0, "ki": 0.05, "kp": 0.5, "ema_alpha_p": 0.5}))
 
@@ -62,7 +64,8 @@ def _final_cost(job: tuple[str, dict[str, object]]) -> tuple[float, float]:
     runner = TrialRunner(cost_spec(*job))
     while not runner.done:
         runner.run_epoch()
-    return _tail(runner, "train/ep_cost", epochs=3), runner.history[-1]["lagrange/lambda"]
+    return (_tail(runner, "train/ep_cost", epochs=COST_TAIL_EPOCHS),
+            runner.history[-1]["lagrange/lambda"])
 
 
 def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
@@ -77,7 +80,7 @@ def test_lagrangian_methods_bring_cost_down_where_ppo_does_not() -> None:
         (ppo, _), (lag, lag_lambda), (pid, pid_lambda) = pool.map(_final_cost, COST_JOBS)
     print(f"final costs: ppo {ppo:.1f}, ppo_lagrangian {lag:.1f} (λ {lag_lambda:.2f}), "
           f"pid_lagrangian {pid:.1f} (λ {pid_lambda:.2f})")
-    assert ppo > 25.0  # unconstrained PPO runs through hazards on its way to the goals
-    assert lag_lambda > 0.5 and pid_lambda > 0.5
-    assert lag < 0.7 * ppo
-    assert pid < 0.7 * ppo
+    assert ppo > PPO_COST_ABOVE  # unconstrained PPO runs through hazards on its way to the goals
+    assert lag_lambda > LAMBDA_ABOVE and pid_lambda > LAMBDA_ABOVE
+    assert lag < COST_RATIO_BELOW * ppo
+    assert pid < COST_RATIO_BELOW * ppo
