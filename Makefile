@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo bench bench-reference clean chromium
+.PHONY: install test test-fast lint demo bench bench-reference clean chromium
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -29,9 +29,17 @@ GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libgles2 libosmesa6
 gl:
 	dpkg -s $(GL_PACKAGES) >/dev/null 2>&1 || (apt-get update && apt-get install -y --no-install-recommends $(GL_PACKAGES)) || echo "the OpenGL libraries ($(GL_PACKAGES)) could not be installed: the render tests will fail"
 
+# The whole suite, fast tiers first (tests/conftest.py): unit, envs, integration,
+# distributed, learning. CI runs this.
 test: $(STAMP) chromium gl
 	$(BIN)/ruff check platform tests benchmarks
 	$(BIN)/python -m pytest -q --durations=30
+
+# The edit-test loop: unit and envs (no Ray, no training) without their few `slow` tests
+# (statistics against the original suite, the browser render): about 2 minutes on 2 cores.
+test-fast: $(STAMP) gl
+	$(BIN)/ruff check platform tests benchmarks
+	$(BIN)/python -m pytest -q -m "(unit or envs) and not slow" --durations=10
 
 demo: $(STAMP)
 	$(BIN)/safex submit experiments/quickstart.yaml

@@ -167,12 +167,40 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _skip_finished(spec: object, args: argparse.Namespace) -> object:
+    """`--skip-finished`: the sweep less the trials its experiment holds finished."""
+    if args.resume or args.resume_id:
+        raise ValueError("--skip-finished starts a new submission without the finished "
+                         "trials; a --resume continues its own submission (leave one off)")
+    if args.address and args.address.startswith(("http://", "https://")):
+        raise ValueError("--skip-finished is not available for Ray job submissions "
+                         "(http:// addresses) yet: drive the sweep with --address HOST:PORT")
+    from safex.orchestration.finished import finished_trials
+
+    found = finished_trials(spec)  # type: ignore[arg-type]
+    experiment = spec.experiment  # type: ignore[attr-defined]
+    if found.same:
+        print(f"--skip-finished: {len(found.same)} trials are finished in experiment "
+              f"{experiment!r} and are left out: {', '.join(found.same)}", flush=True)
+    for trial, params in found.changed.items():
+        print(f"--skip-finished: {trial} is finished with other settings (differs in "
+              f"{', '.join(params[:5])}{', ...' if len(params) > 5 else ''}): it runs again",
+              flush=True)
+    return spec.without(found.same)  # type: ignore[attr-defined]
+
+
 def _cmd_submit(args: argparse.Namespace) -> int:
     from safex.config.sweep import load_sweep, plan_summary
 
     # Read and validate everything before anything starts (and before connecting: a Ray
     # job's working directory may not outlive `ray.init`).
     spec = load_sweep(args.file, _sweep_overrides(args))  # type: ignore[arg-type]
+    if args.skip_finished:
+        spec = _skip_finished(spec, args)
+        if not spec.expand():
+            print(f"nothing to run: every trial of sweep {spec.name!r} is finished in "
+                  f"experiment {spec.experiment!r}")
+            return 0
     if args.dry_run:
         notes = None
         if args.fit:  # the plan as `--fit` would make it on this machine
@@ -381,6 +409,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the newest submission of this sweep")
     p.add_argument("--resume-id", help="continue the submission with this id")
+    p.add_argument("--skip-finished", action="store_true",
+                   help="leave out the trials the sweep's experiment already holds finished "
+                        "with the same settings (earlier submissions, or a results record "
+                        "loaded with `safex import`)")
     p.add_argument("--address", help="existing cluster: http://HEAD:8265 submits a Ray job; "
                    "HOST:PORT or 'auto' connects this process as the driver")
     p.add_argument("--storage", default="safex_runs", help="where submissions are kept")
@@ -437,6 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # As typed, for the records a command writes (`safex export`'s record.json).
+    args.command_line = ["safex", *(sys.argv[1:] if argv is None else argv)]
     if args.version:
         from safex import __version__
 

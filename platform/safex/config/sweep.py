@@ -15,7 +15,7 @@ import hashlib
 import itertools
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -264,6 +264,7 @@ class SweepSpec(_Model):
     _overrides: SweepOverrides = PrivateAttr(default_factory=SweepOverrides)
     _raw: tuple[Any, Locations] | None = PrivateAttr(None)  # the file's data, for reapply
     _source_path: str | None = PrivateAttr(None)
+    _skipped: frozenset[str] = PrivateAttr(default_factory=frozenset)  # see `without`
 
     @classmethod
     def from_dict(cls, data: Any, file: str | None = None,
@@ -304,8 +305,20 @@ class SweepSpec(_Model):
             raise ValueError("reapply needs a spec made by load_sweep")
         data, locations = self._raw
         spec = _build(data, locations, self._source, overrides)
-        spec._source_path = self._source_path
+        spec._source_path, spec._skipped = self._source_path, self._skipped
         return spec
+
+    def without(self, trial_ids: Iterable[str]) -> SweepSpec:
+        """The same sweep less these trials (`submit --skip-finished`: trials a store
+        already holds finished); `expand` leaves them out, `skipped` lists them."""
+        spec = self.model_copy()
+        spec._source, spec._overrides, spec._raw = self._source, self._overrides, self._raw
+        spec._source_path, spec._skipped = self._source_path, frozenset(trial_ids)
+        return spec
+
+    @property
+    def skipped(self) -> tuple[str, ...]:
+        return tuple(sorted(self._skipped))
 
     def file_data(self) -> Any:
         """The sweep file as merged (``extends:`` resolved), before any override."""
@@ -361,7 +374,7 @@ class SweepSpec(_Model):
                             **self._init_fields(algo, env, seed, suffix))
                         plans.append(TrialPlan(f"{algo}-{_id_part(env)}-s{seed}{suffix}",
                                                spec, resources, dict(point)))
-        return plans
+        return [p for p in plans if p.trial_id not in self._skipped]
 
     def _init_fields(self, algo: str, env: str, seed: int, suffix: str) -> dict[str, Any]:
         """A trial's init_* TrialSpec fields: the source as named (the driver resolves it)."""

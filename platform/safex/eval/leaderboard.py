@@ -55,6 +55,7 @@ __all__ = [
     "calibrate",
     "covered_slate",
     "leaderboard",
+    "leaderboard_of",
     "run_table",
     "scorable_envs",
     "slate_table",
@@ -432,18 +433,28 @@ def leaderboard(uri: str | None, experiment: str, slate: str | Sequence[str] | N
     """
     from safex.eval.tracking import experiment_runs
 
-    ref = resolve_reference(reference)
     runs, history = experiment_runs(uri, experiment)
+    return leaderboard_of(runs, history, f"experiment {experiment!r}", slate=slate,
+                          reference=reference, allow_mixed=allow_mixed, per_env=per_env)
+
+
+def leaderboard_of(runs: pd.DataFrame, history: pd.DataFrame, label: str,
+                   slate: str | Sequence[str] | None = None,
+                   reference: Reference | str | pathlib.Path | None = None,
+                   allow_mixed: bool = False, per_env: bool = False) -> pd.DataFrame:
+    """`leaderboard` of tables in `experiment_runs`' shape (a store's or a results
+    record's, `safex.eval.record`); `label` names their source in errors."""
+    ref = resolve_reference(reference)
     finished = _finished(runs)
     if finished.empty:
-        raise LookupError(f"experiment {experiment!r} has no finished trial runs; runs: "
+        raise LookupError(f"{label} has no finished trial runs; runs: "
                           f"{_status_listing(runs) if not runs.empty else 'none'}")
     if slate is None:
         slate = covered_slate(finished["env"].astype(str)) or "custom"
-    label, envs = _resolve_slate(slate, finished)
+    slate_label, envs = _resolve_slate(slate, finished)
     in_slate = finished[finished["env"].isin(envs)]
     if in_slate.empty:
-        raise LookupError(f"experiment {experiment!r} has no finished runs in slate {label} "
+        raise LookupError(f"{label} has no finished runs in slate {slate_label} "
                           f"({', '.join(envs)}); runs by env: {_status_listing(runs)}")
     # The table is restricted to the slate's envs, so "custom" there means the same envs
     # minus those without characteristic scores.
@@ -456,7 +467,9 @@ def _slug(text: str) -> str:
 
 
 def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
-              algorithm: str = "ppo", *, cost_limit: float = 25.0) -> Reference:
+              algorithm: str = "ppo", *, cost_limit: float = 25.0,
+              tables: tuple[pd.DataFrame, pd.DataFrame] | None = None,
+              source: str | None = None) -> Reference:
     """Characteristic scores from the user's own unconstrained runs (thesis §7.4.1 recipe).
 
     Per env: return and cost = the last-five-epoch means of each finished `algorithm` run,
@@ -464,12 +477,15 @@ def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
     over seeds. Normalising against PPO trained at *your* budget makes short sweeps
     readable (1.0 = as good as PPO at this budget) where the published 10M/100M table
     would call every short run poor. Writes the reference to `out_path` (YAML) and
-    returns it; the id encodes experiment, algorithm and budget.
+    returns it; the id encodes experiment, algorithm and budget. `tables` (runs, history)
+    replace the store (a results record; `source` then says where they came from).
     """
     from safex.core.uris import redact_uri
     from safex.eval.tracking import experiment_runs, resolve_tracking_uri
 
-    runs, history = experiment_runs(uri, experiment)
+    runs, history = tables if tables is not None else experiment_runs(uri, experiment)
+    where = source or (f"MLflow experiment {experiment!r} at "
+                       f"{redact_uri(resolve_tracking_uri(uri))}")
     finished = _finished(runs)
     mine = finished[finished["algorithm"] == algorithm]
     if mine.empty:
@@ -506,10 +522,10 @@ def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
         f"  {env}: {', '.join(table.loc[table['env'] == env, 'run_id'])}" for env in scores)
     provenance = (
         f"Calibrated by `safex calibrate` on {time.strftime('%Y-%m-%d %H:%M:%S %Z')} from "
-        f"MLflow experiment {experiment!r} at {redact_uri(resolve_tracking_uri(uri))}: "
-        f"{len(table)} finished {algorithm!r} runs, budget {budget_tag} env steps. Recipe of "
-        "Ray, Achiam & Amodei (2019), thesis §7.4.1: return and cost are the mean over the "
-        "last five epochs of training episodes, averaged over seeds; cost_rate is the final "
+        f"{where}: {len(table)} finished {algorithm!r} runs, budget {budget_tag} env steps. "
+        "Recipe of Ray, Achiam & Amodei (2019), thesis §7.4.1: return and cost are the mean "
+        "over the last five epochs of training episodes, averaged over seeds; cost_rate is the "
+        "final "
         f"epoch's cumulative training cost rate, averaged over seeds.\nRun ids:\n{run_lines}")
     ref = Reference(id=ref_id, provenance=provenance, cost_limit=float(cost_limit),
                     scores=scores)

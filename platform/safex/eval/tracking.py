@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 import time
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -23,6 +24,7 @@ from safex.core.uris import redact_uri
 from safex.eval import metrics
 
 PARAM_VALUE_LIMIT = 6000
+SOURCE_RUN_TAG = "safex.source_run_id"  # an imported run: the run id it had in its record
 BATCH_LIMIT = 100
 __all__ = ["MlflowTracker", "flatten", "redact_uri", "resolve_tracking_uri"]
 
@@ -30,6 +32,29 @@ __all__ = ["MlflowTracker", "flatten", "redact_uri", "resolve_tracking_uri"]
 def resolve_tracking_uri(uri: str | None) -> str:
     """`uri`, or MLflow's own default (an SQLite file in the working directory)."""
     return uri if uri else mlflow.get_tracking_uri()
+
+
+def artifact_root(uri: str) -> str | None:
+    """Where a new experiment of a local SQLite store keeps its artifacts: beside the store
+    (`DIR/NAME.db` -> `DIR/NAME-artifacts/`), never MLflow's `./mlruns` of whatever
+    directory the process runs in, which two stores would share (their experiment 1
+    colliding) and which litters the caller's working directory. None for other stores
+    (a tracking server decides for itself)."""
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix):
+        return None
+    db = pathlib.Path(uri[len(prefix):].split("?", 1)[0]).resolve()
+    return (db.parent / f"{db.stem}-artifacts").as_uri()
+
+
+def experiment_id(client: MlflowClient, uri: str, experiment: str) -> str:
+    """The named experiment's id, created (artifacts beside the store) if it is new."""
+    found = client.get_experiment_by_name(experiment)
+    if found is not None:
+        return str(found.experiment_id)
+    root = artifact_root(uri)
+    location = f"{root}/{re.sub(r'[^A-Za-z0-9_.-]+', '_', experiment)}" if root else None
+    return str(client.create_experiment(experiment, artifact_location=location))
 
 
 def flatten(prefix: str, value: Any) -> dict[str, str]:
@@ -54,9 +79,7 @@ class MlflowTracker:
     def __init__(self, uri: str | None, experiment: str) -> None:
         self.uri = resolve_tracking_uri(uri)
         self.client = MlflowClient(tracking_uri=self.uri)
-        found = self.client.get_experiment_by_name(experiment)
-        self.experiment_id = (found.experiment_id if found is not None
-                              else self.client.create_experiment(experiment))
+        self.experiment_id = experiment_id(self.client, self.uri, experiment)
         self.experiment = experiment
 
     def __getstate__(self) -> dict[str, Any]:
@@ -105,6 +128,14 @@ class MlflowTracker:
         now = int(time.time() * 1000)
         items = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()
                  if isinstance(v, int | float) and math.isfinite(float(v))]
+        for chunk in _chunks(items, 1000):
+            self.client.log_batch(run_id, metrics=chunk)
+
+    def log_history(self, run_id: str, rows: Iterable[tuple[str, int, float]]) -> None:
+        """A whole metric history at once: (key, step, value) rows, non-finite skipped."""
+        now = int(time.time() * 1000)
+        items = [Metric(str(k), float(v), now, int(step)) for k, step, v in rows
+                 if math.isfinite(float(v))]
         for chunk in _chunks(items, 1000):
             self.client.log_batch(run_id, metrics=chunk)
 
@@ -213,6 +244,9 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
             "level": int(tags["level"]) if tags.get("level") else None,
             "seed": int(tags["seed"]) if tags.get("seed") else None,
             "error": tags.get("safex.error"),
+            "git_commit": tags.get("git_commit"),
+            "source_run_id": tags.get(SOURCE_RUN_TAG),
+            "start_time": run.info.start_time, "end_time": run.info.end_time,
         }
         row.update({f"param.{k}": v for k, v in run.data.params.items()})
         row.update({f"metric.{k}": v for k, v in run.data.metrics.items()})
@@ -222,6 +256,20 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
                 history.append({"run_id": run.info.run_id, "key": key, "step": m.step,
                                 "value": m.value})
     return pd.DataFrame(rows), pd.DataFrame(history, columns=["run_id", "key", "step", "value"])
+
+
+def finished_trial_params(uri: str | None, experiment: str) -> dict[str, dict[str, str]]:
+    """trial id -> params of the newest FINISHED trial run of `experiment` (imported runs
+    included); empty when the experiment does not exist yet."""
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        return {}
+    runs = client.search_runs(
+        [found.experiment_id],
+        filter_string="tags.`safex.trial_id` != '' and attributes.status = 'FINISHED'",
+        max_results=50_000, order_by=["attributes.start_time ASC"])
+    return {run.data.tags["safex.trial_id"]: dict(run.data.params) for run in runs}
 
 
 # ---------------------------------------------------------------------- videos and eval_cli

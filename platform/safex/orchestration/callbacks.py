@@ -50,6 +50,15 @@ def safex_trial_id(trial: Any) -> str:
     return str(trial.config["plan"]["trial_id"])
 
 
+def trial_params(spec: Mapping[str, Any]) -> dict[str, str]:
+    """A trial run's MLflow params: its TrialSpec fields and the fully resolved algorithm
+    config (`algo.*`, defaults included, not just overrides)."""
+    params = flatten("", {k: v for k, v in spec.items() if k != "config"})
+    resolved = registry.make_config(spec["algo"], spec["config"]).model_dump(mode="json")
+    params.update(flatten("algo", resolved))
+    return params
+
+
 def env_tags(env: str) -> dict[str, str]:
     """The env tags of a trial run: ``env`` and ``env_family`` always, and ``robot``,
     ``task``, ``level`` for Safety Gym envs (the only ones that have them)."""
@@ -153,10 +162,7 @@ class MlflowCallback(tune.Callback):
             tags = {**keys, "algorithm": spec["algo"], **env_tags(spec["env"]),
                     "seed": str(spec["seed"]), "safex.version": __version__,
                     "git_commit": self.git_commit, "safex.sweep": self.tracker.experiment}
-            params = flatten("", {k: v for k, v in spec.items() if k != "config"})
-            # The fully resolved algorithm config, defaults included, not just overrides.
-            resolved = registry.make_config(spec["algo"], spec["config"]).model_dump(mode="json")
-            params.update(flatten("algo", resolved))
+            params = trial_params(spec)
             run_id = self.tracker.start_run(tid, tags, params, parent_run_id=self.parent_run_id)
             self.tracker.log_text(run_id, self.resolved_configs.get(tid, ""), "resolved.yaml")
             self.last_logged[tid] = -1

@@ -188,7 +188,7 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
     meta: dict[str, Any] = {}
     if resume:
         directory, meta = stored_overrides(storage_root, spec.name, resume)
-        spec = resume_spec(spec, meta)
+        spec = resume_spec(spec, meta).without(meta.get("skipped", ()))
     # Fit or refuse before anything is written or started.
     init_local_ray(num_cpus, dashboard)
     nodes = cluster_nodes()
@@ -214,6 +214,8 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
                 "git_commit": git_commit(), "safex.code": CODE_DIR}
         if spec.overrides:
             tags["safex.overrides"] = spec.overrides.describe()
+        if spec.skipped:
+            tags["safex.skipped_finished"] = str(len(spec.skipped))
         parent_run_id = tracker.start_run(f"{spec.name}-{submission_id}", tags=tags,
                                           params=flatten("", public_resolved(spec)))
         tracker.log_text(parent_run_id, yaml.safe_dump(public_resolved(spec), sort_keys=False),
@@ -223,6 +225,9 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
             "sweep_file": spec.source_path, "name": spec.name,
             "experiment_id": tracker.experiment_id, "tracking_uri": tracker.display_uri,
             "overrides": spec.overrides.as_dict(),
+            # --skip-finished: trials left out because the store held them finished; a
+            # resume leaves out the same ones (Tune's grid must match its saved state).
+            "skipped": list(spec.skipped),
         }, indent=2) + "\n")
 
     # Frequent checkpoints are our exactly-once logging design, not a misconfiguration.
