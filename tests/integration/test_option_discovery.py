@@ -236,3 +236,19 @@ def test_valor_learns_two_distinguishable_options_on_the_point_task() -> None:
     runner.shutdown()
     assert history[0]["options/accuracy"] < 0.8
     assert max(h["options/accuracy"] for h in history[-5:]) >= 0.9
+
+
+@pytest.mark.parametrize("algo", ["valor", "vic", "diayn"])
+def test_option_algorithms_apply_reward_scale_and_exploration_like_every_algorithm(
+        algo: str) -> None:
+    """The base transform (ρ·r, then the auxiliaries) runs before the decoder's scores:
+    without it `reward_scale` was silently ignored and `exploration:` failed its first
+    epoch (its bonus never saw the batch)."""
+    explore = {"bonus": "surprisal", "hidden_sizes": [8], "model_batch": 64}
+    _, learner, chunk = _sample(algo, curriculum=False, reward_scale=10.0,
+                                exploration=explore)
+    stats = learner.update([chunk]).extras  # a whole epoch: policy step and fit
+    assert stats["reward/scale"] == 10.0
+    assert math.isfinite(stats["explore/bonus_scaled_mean"])
+    assert stats["explore/bonus_raw_mean"] != 0.0 and stats["explore/model_updates"] > 0
+    assert math.isfinite(stats["options/log_p"])

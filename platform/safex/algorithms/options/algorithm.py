@@ -102,6 +102,9 @@ class _OptionDiscovery(AlgorithmBase):
 
     def transform(self, chunks: Sequence[Trajectory], rewards: list[np.ndarray],
                   costs: list[np.ndarray]) -> dict[str, float]:
+        """Every algorithm's transform (ρ·r, the auxiliaries: `exploration`, ...), then the
+        decoder's scores of the batch's complete episodes."""
+        stats = super().transform(chunks, rewards, costs)
         self._episodes = []
         # The decoder's softmax runs over the contexts the batch could have drawn (K of the
         # curriculum when it was sampled), not all K_max: P_D(c|τ) of a K-way choice.
@@ -132,8 +135,8 @@ class _OptionDiscovery(AlgorithmBase):
                 scores = self._true_log_probs(logits, contexts).numpy().astype(np.float64)
                 hits = (logits.argmax(-1) == contexts).float().numpy()
         self._scores = scores
-        return {"options/log_p": float(scores.mean()), "options/accuracy": float(np.mean(hits)),
-                "options/episodes": float(len(episodes))}
+        return {**stats, "options/log_p": float(scores.mean()),
+                "options/accuracy": float(np.mean(hits)), "options/episodes": float(len(episodes))}
 
     # ------------------------------------------------------------ policy
     def _trajectory_term(self, batch: Batch) -> Tensor:
