@@ -69,6 +69,8 @@ def test_two_parts_with_the_store_deleted_in_between(tmp_path: pathlib.Path,
     out = capsys.readouterr().out
     assert "1 trials are finished in experiment 'parts' and are left out: " \
            "ppo-PointGoal1-s0" in out
+    board = out.split("leaderboard (normalized against unconstrained PPO", 1)[1]
+    assert "ppo_lagrangian  custom" in board  # the submission's own table, as run_sweep made it
     runs, _ = experiment_runs(uri, "parts")
     trained = runs[runs["source_run_id"].isna()]
     assert list(trained["trial_id"]) == ["ppo_lagrangian-PointGoal1-s0"]

@@ -67,6 +67,10 @@ class SweepResult:
     """Trials that had not started when the sweep was interrupted."""
     signal: int | None = None
     """The signal that interrupted the sweep (None: it ran to the end)."""
+    leaderboard: Any = None
+    """The submission's ranked table (a DataFrame, as logged on its parent run), or None."""
+    report_note: str | None = None
+    """Why there is no leaderboard, when there is none."""
 
     @property
     def interrupted(self) -> bool:
@@ -261,23 +265,24 @@ def run_sweep(sweep: SweepSpec | str | os.PathLike[str], *, resume: str | bool =
             "safex.trials_stopped": str(len(groups["stopped"])),
             "safex.trials_pending": str(len(groups["pending"]))})
         tracker.finish(parent_run_id, "KILLED")
+        board, note = None, "the submission was interrupted"
     else:
         tracker.set_tags(parent_run_id, {"safex.trials_finished": str(len(groups["finished"])),
                                          "safex.trials_failed": str(len(failed))})
-        report_submission(tracker, parent_run_id)
+        board, note = report_submission(tracker, parent_run_id)
         tracker.finish(parent_run_id, "FINISHED")
     return SweepResult(submission_id, directory, parent_run_id, tracker.experiment_id,
                        groups["finished"], failed, groups["stopped"], groups["pending"],
-                       interrupt.signum if interrupted else None)
+                       interrupt.signum if interrupted else None, board, note)
 
 
-def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
+def report_submission(tracker: MlflowTracker, parent_run_id: str) -> tuple[Any, str | None]:
     """Per-run scores, slate tables and the leaderboard CSV onto the parent run.
 
-    Returns the leaderboard (a DataFrame) or None when nothing could be ranked: no finished
+    Returns (leaderboard, None), or (None, why) when nothing could be ranked: no finished
     run, or only envs without characteristic scores (e.g. CartPole-v1), whose runs still get
     `report/runs.csv` and the dashboard. A report failure (e.g. a suite env the reference
-    does not cover) is recorded as a tag, never raised.
+    does not cover) is recorded as a tag and returned as the reason, never raised.
     """
     from safex.dashboard.report import build_dashboard
     from safex.envs.slates import SLATES
@@ -289,10 +294,10 @@ def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
         runs = runs[runs["parent_run_id"] == parent_run_id]
         table = run_table(runs, history, reference=None)
         if table.empty:
-            return None
+            return None, "no trial of this submission finished"
         tracker.log_text(parent_run_id, table.to_csv(index=False), "report/runs.csv")
         envs = set(scorable_envs(table))
-        board = None
+        board, note = None, None
         if envs:
             main = covered_slate(envs) or "custom"
             board = slate_table(table, main)
@@ -303,16 +308,15 @@ def report_submission(tracker: MlflowTracker, parent_run_id: str) -> Any:
                                      slate_table(table, slate).to_csv(index=False),
                                      f"report/slate_{slate}.csv")
         else:
-            tracker.set_tags(parent_run_id, {"safex.report_note": (
-                "no leaderboard: no env of this submission has characteristic scores in "
-                "the reference")})
+            note = ("no env of this submission has characteristic scores in the reference")
+            tracker.set_tags(parent_run_id, {"safex.report_note": f"no leaderboard: {note}"})
         with tempfile.TemporaryDirectory() as directory:
             build_dashboard(tracker.uri, tracker.experiment,  # page + figures onto the run
                             pathlib.Path(directory) / "dashboard.html", log_run_id=parent_run_id)
-        return board
+        return board, note
     except (ValueError, LookupError) as exc:
         tracker.set_tags(parent_run_id, {"safex.report_error": str(exc)[:5000]})
-        return None
+        return None, str(exc)
 
 
 def _live_callbacks(spec: SweepSpec, plans: list[TrialPlan], tracker: MlflowTracker,
