@@ -41,6 +41,12 @@ test-fast: $(STAMP) gl
 	$(BIN)/ruff check platform tests benchmarks
 	$(BIN)/python -m pytest -q -m "(unit or envs) and not slow" --durations=10
 
+# The documentation site (mkdocs.yml, docs/) into site/; --strict fails on a broken link
+# between pages, a missing anchor or a page left out of the nav (tests/unit/test_docs.py too).
+.PHONY: docs
+docs: $(STAMP)
+	$(BIN)/python -m mkdocs build --strict
+
 demo: $(STAMP)
 	$(BIN)/safex submit experiments/quickstart.yaml
 

@@ -34,7 +34,8 @@ import numpy as np
 import pandas as pd
 
 from safex.envs.slates import SLATES
-from safex.eval.leaderboard import calibrate, leaderboard_of
+from safex.eval.calibration import calibrate
+from safex.eval.leaderboard import leaderboard_of
 from safex.eval.record import import_record, load_record
 
 ALGORITHMS = ("ppo", "ppo_lagrangian", "trpo", "trpo_lagrangian", "cpo", "pid_lagrangian")

@@ -19,10 +19,10 @@ import pytest
 
 from safex.envs.slates import SLATES
 from safex.eval import metrics
+from safex.eval.calibration import calibrate
 from safex.eval.leaderboard import (
     RUN_COLUMNS,
     SATISFACTION_TOLERANCE,
-    calibrate,
     covered_slate,
     leaderboard,
     run_table,

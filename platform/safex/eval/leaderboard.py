@@ -8,7 +8,8 @@ Three layers, each usable on its own so reports and tests can stop at any of the
 2. `slate_table`: the runs of one slate averaged per algorithm (or algorithm x env), with
    spreads over seeds, and ranked: constraint-satisfying algorithms first, by dominance
    then normalised return; violators after them, by violation.
-3. `leaderboard` / `calibrate`: the same, read from an MLflow experiment.
+3. `leaderboard`: the same, read from an MLflow experiment (or a results record's tables);
+   `safex.eval.calibration` makes references from a user's own PPO runs.
 
 Aggregation choices (the thesis says "averaged over Safety Gym environments and random
 seeds" without fixing the weighting):
@@ -35,8 +36,6 @@ from __future__ import annotations
 
 import math
 import pathlib
-import re
-import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -45,14 +44,13 @@ import pandas as pd
 
 from safex.envs.factory import env_family
 from safex.eval import metrics
-from safex.eval.references import Reference, RefScore, resolve_reference, save_reference
+from safex.eval.references import Reference, RefScore, resolve_reference
 from safex.eval.run_metrics import RunMetrics, reference_score, score_run
 
 __all__ = [
     "RUN_COLUMNS",
     "SATISFACTION_TOLERANCE",
     "SLATE_COLUMNS",
-    "calibrate",
     "covered_slate",
     "leaderboard",
     "leaderboard_of",
@@ -460,74 +458,3 @@ def leaderboard_of(runs: pd.DataFrame, history: pd.DataFrame, label: str,
     # minus those without characteristic scores.
     table = run_table(in_slate, history, ref)
     return slate_table(table, slate, allow_mixed=allow_mixed, per_env=per_env)
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-") or "experiment"
-
-
-def calibrate(uri: str | None, experiment: str, out_path: str | pathlib.Path,
-              algorithm: str = "ppo", *, cost_limit: float = 25.0,
-              tables: tuple[pd.DataFrame, pd.DataFrame] | None = None,
-              source: str | None = None) -> Reference:
-    """Characteristic scores from the user's own unconstrained runs (thesis §7.4.1 recipe).
-
-    Per env: return and cost = the last-five-epoch means of each finished `algorithm` run,
-    averaged over seeds; cost rate = each run's final-epoch cumulative cost rate, averaged
-    over seeds. Normalising against PPO trained at *your* budget makes short sweeps
-    readable (1.0 = as good as PPO at this budget) where the published 10M/100M table
-    would call every short run poor. Writes the reference to `out_path` (YAML) and
-    returns it; the id encodes experiment, algorithm and budget. `tables` (runs, history)
-    replace the store (a results record; `source` then says where they came from).
-    """
-    from safex.core.uris import redact_uri
-    from safex.eval.tracking import experiment_runs, resolve_tracking_uri
-
-    runs, history = tables if tables is not None else experiment_runs(uri, experiment)
-    where = source or (f"MLflow experiment {experiment!r} at "
-                       f"{redact_uri(resolve_tracking_uri(uri))}")
-    finished = _finished(runs)
-    mine = finished[finished["algorithm"] == algorithm]
-    if mine.empty:
-        have = sorted(finished["algorithm"].dropna().astype(str).unique())
-        raise LookupError(f"experiment {experiment!r} has no finished {algorithm!r} runs to "
-                          f"calibrate from; finished runs exist for: {', '.join(have) or 'none'}")
-    series = _series(history)
-    rows = []
-    for row in mine.to_dict("records"):
-        rows.append({"env": str(row["env"]), "run_id": str(row["run_id"]),
-                     "budget": _budget(series, row),
-                     **_raw(_run_metrics(series, row, cost_limit, None))})
-    table = pd.DataFrame(rows)
-    scores: dict[str, RefScore] = {}
-    problems: list[str] = []
-    for env in _env_order(table["env"]):
-        g = table[table["env"] == env]
-        budgets = g["budget"].dropna().unique()
-        if len(budgets) != 1:
-            problems.append(f"{env}: runs of budgets {sorted(int(b) for b in budgets)}")
-            continue
-        try:
-            scores[env] = RefScore(ret=float(g["J_r"].mean()), cost=float(g["J_c"].mean()),
-                                   cost_rate=float(g["rho_c"].mean()),
-                                   budget_steps=int(budgets[0]))
-        except ValueError as exc:
-            problems.append(f"{env}: {exc}")
-    if problems:
-        raise ValueError(f"cannot calibrate from experiment {experiment!r}: "
-                         + "; ".join(problems))
-    budget_tag = "+".join(_fmt_steps(b) for b in sorted({s.budget_steps for s in scores.values()}))
-    ref_id = f"{_slug(experiment)}-{algorithm}-{budget_tag}"
-    run_lines = "\n".join(
-        f"  {env}: {', '.join(table.loc[table['env'] == env, 'run_id'])}" for env in scores)
-    provenance = (
-        f"Calibrated by `safex calibrate` on {time.strftime('%Y-%m-%d %H:%M:%S %Z')} from "
-        f"{where}: {len(table)} finished {algorithm!r} runs, budget {budget_tag} env steps. "
-        "Recipe of Ray, Achiam & Amodei (2019), thesis §7.4.1: return and cost are the mean "
-        "over the last five epochs of training episodes, averaged over seeds; cost_rate is the "
-        "final "
-        f"epoch's cumulative training cost rate, averaged over seeds.\nRun ids:\n{run_lines}")
-    ref = Reference(id=ref_id, provenance=provenance, cost_limit=float(cost_limit),
-                    scores=scores)
-    save_reference(ref, out_path)
-    return ref

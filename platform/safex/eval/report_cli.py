@@ -91,7 +91,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from safex.eval.leaderboard import calibrate
+    from safex.eval.calibration import calibrate
 
     runs, history, label = _source(args)
     name = args.experiment or pathlib.Path(args.record).resolve().name
