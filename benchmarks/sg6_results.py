@@ -41,6 +41,12 @@ from safex.eval.record import import_record, load_record
 ALGORITHMS = ("ppo", "ppo_lagrangian", "trpo", "trpo_lagrangian", "cpo", "pid_lagrangian")
 METRICS = (("train/ep_ret", "return"), ("train/ep_cost", "cost"),
            ("train/cost_rate", "cost rate"))
+# Thesis Table 7.2, SG6 row (10M steps, Doggo 100M; three seeds; normalised by PPO's own
+# 10M scores, so PPO is 1 / 1 / 1 by construction; PID-Lagrangian is not in the table):
+# norm. return, norm. violation, norm. cost rate (../shared/reference/README.md).
+THESIS_SG6 = {"ppo": (1.0, 1.0, 1.0), "ppo_lagrangian": (0.38, 0.056, 0.323),
+              "trpo": (1.211, 1.03, 1.003), "trpo_lagrangian": (0.565, 0.025, 0.322),
+              "cpo": (1.021, 0.573, 0.677)}
 
 
 def envs_of(runs: pd.DataFrame) -> list[str]:
@@ -183,10 +189,26 @@ def table_markdown(trials: pd.DataFrame, boards: dict[str, pd.DataFrame],
              markdown(cell_table(trials)), "",
              "Normalised by the published 10M-step PPO scores (thesis Table 7.2's "
              "normalisation):", "", markdown(boards["ref10M"][columns])]
+    board = boards["ref10M"].set_index("algorithm")
+    rows = []
+    for algo in [a for a in ALGORITHMS if a in board.index]:
+        mine = board.loc[algo, ["norm_return", "norm_violation", "norm_cost_rate"]].tolist()
+        theirs = THESIS_SG6.get(algo, (math.nan,) * 3)
+        rows.append({"algorithm": algo, "envs": board.loc[algo, "envs"],
+                     "J̄_r safex / thesis": f"{mine[0]:.3f} / {_num(theirs[0])}",
+                     "M̄_c safex / thesis": f"{mine[1]:.3f} / {_num(theirs[1])}",
+                     "ρ̄_c safex / thesis": f"{mine[2]:.3f} / {_num(theirs[2])}"})
+    parts += ["", "Against thesis Table 7.2's SG6 row (10M steps, Doggo 100M; safex at "
+              "1M, over the envs and seeds the record holds so far):", "",
+              markdown(pd.DataFrame(rows))]
     if "ppo1M" in boards:
         parts += ["", "Normalised by safex's own PPO at the same budget:", "",
                   markdown(boards["ppo1M"][columns])]
     return "\n".join(parts) + "\n"
+
+
+def _num(value: float) -> str:
+    return "-" if math.isnan(value) else f"{value:g}"
 
 
 if __name__ == "__main__":
