@@ -75,7 +75,7 @@ def _parse_overrides(pairs: Sequence[str]) -> dict[str, object]:
     overrides: dict[str, object] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip():
             raise ValueError(f"--set expects key=value, got {pair!r}")
         overrides[key.strip()] = yaml.safe_load(value)
     return overrides

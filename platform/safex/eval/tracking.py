@@ -34,6 +34,22 @@ def resolve_tracking_uri(uri: str | None) -> str:
     return uri if uri else mlflow.get_tracking_uri()
 
 
+class StoreError(OSError):
+    """An MLflow store that cannot be opened (not a database, locked, unreachable)."""
+
+
+def open_client(uri: str | None) -> MlflowClient:
+    """A client of the store at `uri` (None: MLflow's default), or a StoreError naming the
+    store. MLflow opens (and migrates) a SQL store when the client is made, and a file that
+    is not a database surfaces as SQLAlchemy's own error type, which no caller expects."""
+    resolved = resolve_tracking_uri(uri)
+    try:
+        return MlflowClient(tracking_uri=resolved)
+    except Exception as exc:
+        raise StoreError(f"cannot open the MLflow store {redact_uri(resolved)}: "
+                         f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}") from exc
+
+
 def artifact_root(uri: str) -> str | None:
     """Where a new experiment of a local SQLite store keeps its artifacts: beside the store
     (`DIR/NAME.db` -> `DIR/NAME-artifacts/`), never MLflow's `./mlruns` of whatever
@@ -78,7 +94,7 @@ class MlflowTracker:
 
     def __init__(self, uri: str | None, experiment: str) -> None:
         self.uri = resolve_tracking_uri(uri)
-        self.client = MlflowClient(tracking_uri=self.uri)
+        self.client = open_client(self.uri)
         self.experiment_id = experiment_id(self.client, self.uri, experiment)
         self.experiment = experiment
 
@@ -227,7 +243,7 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
     """
     import pandas as pd
 
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     found = _experiment(client, experiment, uri)
     runs = client.search_runs([found.experiment_id], filter_string="tags.`safex.trial_id` != ''",
                               max_results=50_000)
@@ -261,7 +277,7 @@ def experiment_runs(uri: str | None, experiment: str) -> tuple[Any, Any]:
 def finished_trial_params(uri: str | None, experiment: str) -> dict[str, dict[str, str]]:
     """trial id -> params of the newest FINISHED trial run of `experiment` (imported runs
     included); empty when the experiment does not exist yet."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     found = client.get_experiment_by_name(experiment)
     if found is None:
         return {}
@@ -276,7 +292,7 @@ def finished_trial_params(uri: str | None, experiment: str) -> dict[str, dict[st
 def trial_run_id(uri: str | None, experiment: str, trial_id: str) -> str:
     """The newest run of `experiment` for sweep trial `trial_id`, or a LookupError that
     lists the experiment's trials."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     found = _experiment(client, experiment, uri)
     runs = client.search_runs([found.experiment_id],
                               filter_string=f"tags.`safex.trial_id` = '{trial_id}'",
@@ -294,7 +310,7 @@ def run_artifact(uri: str | None, run_id: str, artifact: str,
                  dest: str | pathlib.Path) -> pathlib.Path | None:
     """Download one artifact of a run into `dest`; None when the run has no such file.
     A run id unknown to the store is a LookupError."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     try:
         client.get_run(run_id)
     except mlflow.exceptions.MlflowException:
@@ -311,7 +327,7 @@ def log_run_results(uri: str | None, run_id: str, metrics: Mapping[str, float],
                     tags: Mapping[str, str], files: Iterable[str | pathlib.Path],
                     artifact_path: str) -> None:
     """Attach one command's results to an existing run: metrics at step 0, tags, files."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     now = int(time.time() * 1000)
     items = [Metric(k, float(v), now, 0) for k, v in metrics.items() if math.isfinite(float(v))]
     for chunk in _chunks(items, 1000):
@@ -328,7 +344,7 @@ def run_video(uri: str | None, run_id: str, name: str = "final") -> dict[str, An
     None when the run has no such video."""
     import tempfile
 
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     files = {pathlib.PurePosixPath(f.path).name for f in client.list_artifacts(run_id, "video")}
     if f"{name}.mp4" not in files:
         return None
@@ -346,7 +362,7 @@ def run_video(uri: str | None, run_id: str, name: str = "final") -> dict[str, An
 def find_tagged_run(uri: str | None, experiment: str, tags: Mapping[str, str]) -> str | None:
     """Id of the newest run of `experiment` carrying all `tags`; None when the experiment
     or such a run does not exist (read-only: never creates the experiment)."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     found = client.get_experiment_by_name(experiment)
     if found is None:
         return None
@@ -359,14 +375,14 @@ def find_tagged_run(uri: str | None, experiment: str, tags: Mapping[str, str]) -
 def log_figures(uri: str | None, run_id: str, figures: Mapping[str, Any]) -> None:
     """Matplotlib figures onto a run (artifact file -> figure; the suffix picks the
     format), so the MLflow UI shows the dashboard's charts."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     for artifact_file, figure in figures.items():
         client.log_figure(run_id, figure, artifact_file)
 
 
 def run_metric_values(uri: str | None, run_id: str, key: str) -> list[float] | None:
     """One metric of any run of the store, by step; None when the run does not exist."""
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(uri))
+    client = open_client(uri)
     try:
         client.get_run(run_id)
     except mlflow.exceptions.MlflowException:

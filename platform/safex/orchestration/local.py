@@ -39,7 +39,11 @@ def train_local(spec: TrialSpec, out_dir: pathlib.Path, resume: bool = False,
                               "another --out")
     runner = TrialRunner(spec, device=device, sampler=sampler)
     if resume:
-        runner.load_state_dict(load_checkpoint(ckpt))
+        try:  # a refused checkpoint must not leave the sampler child running
+            runner.load_state_dict(load_checkpoint(ckpt))
+        except BaseException:
+            runner.shutdown()
+            raise
         log(f"resumed {ckpt} at epoch {runner.epoch}/{spec.epochs}")
     elif init is not None:
         from safex.orchestration.transfer import apply_init
