@@ -7,9 +7,9 @@
 #   safex submit experiments/fidelity_learning.yaml      # or: make bench-original-learning
 #   safex dashboard fidelity-learning
 # 2 algorithms x 4 envs x 2 seeds = 16 trials of 1M steps. On a 2-core machine one trial
-# runs at a time: measured 2026-12-16, a native trial takes 5-8 min and a bridged one 20-27
-# (ten Python 3.8 children, stepped side by side, share the two cores with the learner;
-# ~40 min before they were), so ~4 h in all.
+# runs at a time: on 2026-12-16 a native trial took 5-8 min and a bridged one 20-27 (ten
+# Python 3.8 children, stepped side by side, share the two cores with the learner; ~40 min
+# before they were), so ~4 h in all (timings printed, not kept in a results file).
 name: fidelity-learning
 
 algorithms:

@@ -8,7 +8,9 @@
 # critics of the same shape; CG 10 iterations, damping 1e-5, backtracking 0.8 x 15, Fisher
 # products on 20% of the batch. PDO is trpo_lagrangian with ν ← (ν + 0.01(J_C − d))⁺.
 # time_limit: terminal: the rollout length ends the task with value 0, as rllab's GAE did
-# (a bootstrapped γ_C = 1 cost critic left CPO's C at 1.5 d on Point-Gather, benchmarks/README).
+# (on Point-Gather, 30 iterations, 2 seeds: with a bootstrapped γ_C = 1 cost critic and
+# running observation statistics CPO's C sat at 1.6 d, with time_limit: terminal at 1.4 d,
+# with both presets at 1.1 d; benchmarks/results/learning_cpo_tasks_2026-12-16.json).
 # normalize_obs: false: rllab's policies saw raw observations; running statistics that move
 # between iterations change the policy outside the trust region the constraint step assumed.
 # PDO (and FPO) penalty_advantage: combined: ν weighs C against the raw reward as pdo.py did.

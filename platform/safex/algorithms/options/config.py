@@ -55,14 +55,14 @@ class OptionConfig(AlgoConfig):
 
     decoder_steps: int = Field(10, ge=1)
     """Supervised decoder steps per iteration on the epoch's episodes. Unconfirmed in the
-    thesis; 10 measured (benchmarks/README, issue 17): with 1 the point task's curriculum sat
-    at K = 2 for 2,363 iterations, with 10 it reached K = 40 in 941."""
+    thesis; 10 chosen after a run with 1 step in which the point task's curriculum did not
+    grow (that run's results file was not kept; benchmarks/README, VALOR section)."""
 
     decoder_input_norm: bool = True
     """Standardise what the decoder reads (VALOR's deltas, VIC's and DIAYN's states) by the
     running mean and std of every input it has been fitted on. Not in the thesis (which
     does not describe its decoder's inputs beyond §4.8.2). Why: the point task's deltas are
-    ~0.02 wide, and Adam at 10⁻³ moves each input weight by at most ~10⁻³ a step, so a
+    small (hundredths), and Adam at 10⁻³ moves each input weight by at most ~10⁻³ a step, so a
     decoder on raw deltas needs thousands of steps before its inputs move its LSTM at all.
     Measured (benchmarks/README, issue 17): point task, curriculum, seed 10, 50 paths per
     iteration: without it K stayed 2 for 1,649 iterations; with it K reached 61 by
