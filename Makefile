@@ -1,13 +1,17 @@
 # Each target works on a fresh machine: it creates .venv and installs safex if needed.
+# Python 3.11 (the default, .venv), 3.12 or 3.13 (`make test-fast PYTHON=python3.13`: its own
+# .venv-python3.13). pyenv's shims expose only the selected version, so a pyenv install of
+# the asked one is preferred to whatever PATH has under that name.
 PYTHON ?= python3.11
-VENV := .venv
+PYTHON_BIN := $(or $(firstword $(wildcard $(HOME)/.pyenv/versions/$(patsubst python%,%,$(PYTHON)).*/bin/python)),$(PYTHON))
+VENV := $(if $(filter python3.11,$(PYTHON)),.venv,.venv-$(PYTHON))
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: install test test-fast lint demo bench bench-reference clean chromium
 
 $(STAMP): pyproject.toml
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
+	@test -x $(BIN)/python || $(PYTHON_BIN) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e ".[dev]"
 	@touch $(STAMP)
@@ -93,4 +97,4 @@ bench-original-learning: $(STAMP) $(ORIG_VENV)/.installed
 	SAFEX_ORIGINAL_PYTHON=$(abspath $(ORIG_VENV))/bin/python $(BIN)/python benchmarks/learning_vs_original.py --submit --out benchmarks/results/learning_vs_original.json
 
 clean:
-	rm -rf $(VENV) $(SG_VENV) build *.egg-info platform/*.egg-info .pytest_cache
+	rm -rf .venv .venv-python3.* $(SG_VENV) build *.egg-info platform/*.egg-info .pytest_cache
