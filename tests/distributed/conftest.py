@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pathlib
 import textwrap
 from collections.abc import Iterator
@@ -11,12 +12,58 @@ import ray
 
 from safex.orchestration.sweep import init_local_ray
 
+# What `init_local_ray` changes in this process for its single-machine mode, put back when
+# the embedded Ray stops, so later tests see the environment they would see alone.
+_RAY_ENVIRONMENT = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "RAY_worker_niceness")
+_saved: dict[str, object] = {}
+
+
+def _start_ray() -> None:
+    from ray._private import ray_constants
+
+    if not _saved:
+        _saved.update({key: os.environ.get(key) for key in _RAY_ENVIRONMENT})
+        _saved["ENABLE_RAY_CLUSTER"] = ray_constants.ENABLE_RAY_CLUSTER
+    init_local_ray(num_cpus=2)
+
+
+def _stop_ray() -> None:
+    if not _saved:
+        return
+    from ray._private import ray_constants
+
+    ray.shutdown()
+    ray_constants.ENABLE_RAY_CLUSTER = _saved.pop("ENABLE_RAY_CLUSTER")
+    for key in _RAY_ENVIRONMENT:
+        value = _saved.pop(key)
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = str(value)
+
+
+def _uses_ray(item: pytest.Item | None) -> bool:
+    return item is not None and "ray_session" in getattr(item, "fixturenames", ())
+
 
 @pytest.fixture(scope="session")
 def ray_session() -> Iterator[None]:
-    init_local_ray(num_cpus=2)
+    """One embedded Ray for the tests that ask for it (directly or through a module
+    fixture): kept from one such test to the next, stopped (its environment changes undone)
+    before any other test, and started again for the next one that asks."""
+    _start_ray()
     yield
-    ray.shutdown()
+    _stop_ray()
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if _uses_ray(item) and not ray.is_initialized():
+        _start_ray()
+
+
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    if _uses_ray(item) and not _uses_ray(nextitem):
+        _stop_ray()
 
 
 @pytest.fixture
