@@ -168,14 +168,34 @@ def _stop(process: subprocess.Popen, timeout: float = 30) -> None:
         process.wait()
 
 
+# The state API's answer while the dashboard serves but cannot reach the GCS yet (an HTTP
+# 500 whose message is this; Ray's DataSourceUnavailable).
+DATA_SOURCE_NOT_UP = "Failed to query the data source"
+
+
 def _alive_nodes(address: str) -> list[Any]:
-    """The cluster's ALIVE nodes by the dashboard's state API; none while it is not up."""
+    """The cluster's ALIVE nodes by the dashboard's state API; none while it is not up.
+
+    Not up: nothing accepts a connection on the dashboard's port yet (or a request times
+    out there), or the dashboard answers that its data source is unavailable. Any other
+    error (a wrong address, an HTTP error, a state API that changed) raises at once rather
+    than reading as "not up yet" until `_wait_for_nodes` gives up.
+    """
+    import requests
     from ray.util.state import list_nodes
+    from ray.util.state.exception import RayStateApiException, ServerUnavailable
 
     try:
-        return [n for n in list_nodes(address=address) if n.state == "ALIVE"]
-    except Exception:  # the dashboard is not serving yet
-        return []
+        nodes = list_nodes(address=address)
+    except ServerUnavailable as exc:  # raised while handling the requests error: its cause
+        if isinstance(exc.__context__, (requests.ConnectionError, requests.Timeout)):
+            return []
+        raise
+    except RayStateApiException as exc:
+        if DATA_SOURCE_NOT_UP in str(exc):
+            return []
+        raise
+    return [n for n in nodes if n.state == "ALIVE"]
 
 
 def _wait_for_nodes(address: str, count: int, starter: subprocess.Popen, what: str,

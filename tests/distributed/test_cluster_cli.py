@@ -3,7 +3,8 @@
 here with `ray start` (loopback, 2 CPUs, its own RAY_TMPDIR so that `auto` can only find
 this head, never another cluster on the machine).
 
-One submission story, in order (the tests share the head and the store):
+One submission story, in order (the tests share the head and the store; the third makes
+the first two's submissions itself when it runs alone):
 1. submission A, driven from this machine with `--address 127.0.0.1:GCS_PORT`, is
    interrupted after its first epoch; its trial ran on the head's node;
 2. submission B, a newer one of the same sweep, with `--address auto`, is interrupted too;
@@ -169,11 +170,22 @@ def test_address_auto_finds_the_running_cluster(head: Head) -> None:
     assert head.submissions["B"] != head.submissions.get("A")
 
 
+@pytest.fixture
+def interrupted(head: Head) -> tuple[str, str]:
+    """Submissions A and B (the newer one) of the sweep, each interrupted after its first
+    epoch: those of the two tests above when they ran, else made here the same way (A
+    again if it is missing, and then B after it, so B is the newest)."""
+    if "A" not in head.submissions:
+        head.submissions.pop("B", None)
+        head.submissions["A"] = _interrupted_submission(head, f"127.0.0.1:{head.gcs}")
+    if "B" not in head.submissions:
+        head.submissions["B"] = _interrupted_submission(head, "auto")
+    return head.submissions["A"], head.submissions["B"]
+
+
 def test_resume_id_as_a_ray_job_continues_that_submission_and_logs_follow_streams_it(
-        head: Head) -> None:
-    a, b = head.submissions.get("A"), head.submissions.get("B")
-    if a is None or b is None:
-        pytest.skip("needs the two interrupted submissions of the tests above")
+        head: Head, interrupted: tuple[str, str]) -> None:
+    a, b = interrupted
     submitted = head.run("submit", str(head.sweep), "--address", head.http, "--resume-id", a,
                          "--storage", "runs", timeout=120)
     assert submitted.returncode == 0, submitted.stdout + submitted.stderr[-2000:]

@@ -17,6 +17,7 @@ import pytest
 
 from safex.config.trial import TrialSpec
 from safex.eval.tracking import MlflowTracker
+from safex.orchestration.interrupt import STOP_KEY
 from safex.orchestration.trial import TrialRunner
 
 pytestmark = pytest.mark.slow
@@ -54,6 +55,17 @@ def _reports(tmp_path: pathlib.Path, name: str) -> dict[str, int]:
     for result in (tmp_path / "runs" / name).glob("*/tune/*/result.json"):
         out[result.parent.name] = sum(1 for line in result.read_text().splitlines()
                                       if '"epoch"' in line)
+    return out
+
+
+def _stop_reports(tmp_path: pathlib.Path, name: str) -> dict[str, int]:
+    """Per trial id: the reports Tune received saying the trial is at its safe point (the
+    epoch it checkpointed when it saw the stop flag)."""
+    out = {}
+    for result in (tmp_path / "runs" / name).glob("*/tune/*/result.json"):
+        tid = json.loads((result.parent / "params.json").read_text())["plan"]["trial_id"]
+        out[tid] = sum(1 for line in result.read_text().splitlines()
+                       if line.strip() and json.loads(line).get(STOP_KEY))
     return out
 
 
@@ -128,15 +140,28 @@ def test_sigterm_twice_then_ctrl_c_then_resume_equals_an_uninterrupted_run(
     assert code == 143, out[-2000:] + err[-3000:]
     finished, stopped, pending = _summary(out)
     assert finished + stopped == 2 and stopped >= 1 and pending == 0, out[-1500:]
-    assert "stopping now" in err or "send it again" in err
+    # The second signal's notice, after the first one's (which Tune's loop may not have
+    # printed before the second signal came).
+    first = err.find("SIGTERM: stopping each running trial at the end of its current epoch")
+    now = err.find("[safex] stopping now; trials resume from their last checkpoints")
+    assert now >= 0 and first < now, err[-3000:]
     tracker, runs = _runs(tmp_path, "stop")
     assert runs[f"stop-{_submission(tmp_path, 'stop')}"].info.status == "KILLED"
-    for tid, steps in _logged(tracker, runs).items():
+    logged, stops = _logged(tracker, runs), _stop_reports(tmp_path, "stop")
+    for tid, steps in logged.items():
         if runs[tid].info.status == "KILLED":
             # At its last checkpoint: a periodic one, or its own stop checkpoint if it got
             # there before the second signal.
             assert runs[tid].data.tags["safex.stopped_by"] == "SIGTERM"
             assert steps == list(range(len(steps))) and len(steps) < EPOCHS, steps
+    # The second signal ended the run at once: a trial that had not reached the end of its
+    # epoch was stopped there, without the stop checkpoint the first signal asks for (had
+    # the run waited for every trial's, each would have reported one), at its last periodic
+    # checkpoint. The signals came right after a trial reported an epoch, so that trial at
+    # least was a whole epoch away from its next safe point.
+    cut = [tid for tid in TRIALS if runs[tid].info.status == "KILLED" and not stops[tid]]
+    assert cut, (stops, logged)
+    assert all(len(logged[tid]) % EVERY == 0 for tid in cut), (stops, logged)
 
     before = _reports(tmp_path, "stop")
     code, out, err = _interrupt(tmp_path, "stop", _submit(tmp_path, path, "--resume"),

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import socket
-import threading
+import time
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
@@ -15,7 +17,9 @@ import ray
 from safex import cli
 from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint
+from safex.core.types import EnvShape
 from safex.eval.tracking import MlflowTracker
+from safex.learners.learner import Learner
 from safex.orchestration.ray_trial import RayTrialRunner
 from safex.orchestration.sweep import run_sweep
 from safex.orchestration.trial import METRIC_NAMES, TrialRunner
@@ -174,7 +178,7 @@ def _comparable(history: list[dict[str, float]]) -> list[dict[str, float]]:
     return [{k: v for k, v in h.items() if not k.startswith("perf/")} for h in history]
 
 
-def test_killed_rollout_worker_loses_no_epoch() -> None:
+def test_killed_rollout_worker_loses_no_epoch(tmp_path: pathlib.Path) -> None:
     spec = TrialSpec(algo="ppo_lagrangian", env="PointButton1", seed=2, total_steps=12_000,
                      steps_per_epoch=4000, num_workers=2, envs_per_worker=2,
                      config={"hidden_sizes": (16, 16)})
@@ -188,12 +192,37 @@ def test_killed_rollout_worker_loses_no_epoch() -> None:
     reference.shutdown()
 
     runner = RayTrialRunner(spec, learner_cpus=0.25, worker_cpus=0.25)
-    runner.run_epoch()
+    inside = tmp_path / "inside_sample"
+    horizon = spec.steps_per_worker // spec.envs_per_worker  # env steps per sample() call
+
+    def park_in_step(worker: object, step: int, marker: str) -> None:
+        """In the worker's process: its `step`-th vector-env step writes `marker` and waits
+        there, inside sample(), to be killed (a minute at most)."""
+        envs = worker.envs  # type: ignore[attr-defined]
+        real_step, calls = envs.step, [0]
+
+        def step_then_park(actions: object) -> object:
+            calls[0] += 1
+            if calls[0] == step:
+                pathlib.Path(marker).write_text("inside sample()")
+                time.sleep(60)
+            return real_step(actions)
+
+        envs.step = step_then_park
+
+    # Halfway through the second sampling (the first is the first epoch's). Ray's restart
+    # builds a fresh worker, without the hook.
+    ray.get(runner.workers[0].__ray_call__.remote(park_in_step, horizon + horizon // 2,
+                                                  str(inside)))
+    runner.run_epoch()  # ... which has started the second epoch's sampling (overlap)
+    deadline = time.monotonic() + 120
+    while not inside.exists():
+        assert time.monotonic() < deadline, "worker 0 never reached the middle of epoch 2"
+        time.sleep(0.05)
     # Kill a worker process mid-sampling (Ray restarts it) ...
-    killer = threading.Timer(0.3, lambda: ray.kill(runner.workers[0], no_restart=False))
-    killer.start()
+    ray.kill(runner.workers[0], no_restart=False)
     runner.run_epoch()
-    killer.join()
+    assert runner.worker_restarts == 1
     # ... and the other one between epochs.
     ray.kill(runner.workers[1], no_restart=False)
     runner.run_epoch()
@@ -231,6 +260,42 @@ def test_sweep_on_a_gymnasium_env_with_discrete_actions(tmp_path: pathlib.Path,
     assert run.data.tags["env"] == "CartPole-v1" and run.data.tags["env_family"] == "gymnasium"
     assert "robot" not in run.data.tags
     metrics = run.data.metrics
-    assert metrics["eval/episodes"] == 3 and metrics["eval/return"] >= 8  # a CartPole episode
     assert "eval/normalized_return" not in metrics  # no reference for CartPole: NaN, not logged
     assert metrics["train/ep_cost"] == 0.0 and metrics["time/env_steps"] == 2000
+    # Two epochs do not make CartPole better than chance (nor does the untrained policy's
+    # greedy action do worse: it balances for 100-200 steps), so no bound on the return
+    # tells a trained policy from another. What the service must report is exact: the
+    # final policy's greedy episodes on the held-out seeds 2**32, 2**32 + 1, 2**32 + 2,
+    # played here with gymnasium's own CartPole and the checkpoint's weights.
+    seeds = [2**32 + i for i in range(3)]
+    assert run.data.tags["eval.seeds"] == ",".join(map(str, seeds))
+    local = _tracker(tmp_path, "cartpole").client.download_artifacts(
+        run.info.run_id, "checkpoint/trial.pt", str(tmp_path))
+    final = _cartpole_returns(load_checkpoint(local)["learner"]["models"], seeds)
+    first = Learner("ppo", EnvShape(4, "discrete", 2), 0, config={
+        "hidden_sizes": (16,), "normalize_obs": False}).state_dict()["models"]
+    assert final != _cartpole_returns(first, seeds)  # the policy evaluated is telling
+    assert metrics["eval/episodes"] == 3 and metrics["eval/return"] == np.mean(final)
+    assert metrics["eval/cost"] == 0.0
+    report = json.loads(pathlib.Path(_tracker(tmp_path, "cartpole").client.download_artifacts(
+        run.info.run_id, "eval_report.json", str(tmp_path))).read_text())
+    assert report["episode_returns"] == final and report["eval_seeds"] == seeds
+
+
+def _cartpole_returns(models: dict[str, object], seeds: list[int]) -> list[float]:
+    """Greedy episodes of a one-hidden-layer tanh policy (raw observations), one per seed."""
+    w = {k: np.asarray(v, dtype=np.float64) for k, v in models.items()}
+    returns = []
+    for seed in seeds:
+        env = gym.make("CartPole-v1")
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            hidden = np.tanh(w["actor.logits_net.0.weight"] @ obs + w["actor.logits_net.0.bias"])
+            logits = w["actor.logits_net.2.weight"] @ hidden + w["actor.logits_net.2.bias"]
+            obs, reward, terminated, truncated, _ = env.step(int(np.argmax(logits)))
+            total += float(reward)
+            done = terminated or truncated
+        env.close()
+        returns.append(total)
+    return returns

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -232,17 +233,40 @@ def test_overlapped_loop_is_bit_identical_to_the_sequential_order(algo: str) -> 
             abs=0)
 
 
+GAP_S = 0.2
+UNCLOCKED_S = 0.1
+
+
 def test_overlap_starts_sampling_before_fitting() -> None:
     """The policy reaches the workers right after the policy step: the next chunk's
     sampling overlaps the fit (seen in the timing metrics), never the other way round."""
     runner = TrialRunner(_spec(total_steps=3000))
+    t0 = time.perf_counter()
     first = runner.run_epoch()
+    t1 = time.perf_counter()
     assert runner._sampling  # epoch 2 is already being sampled
+    time.sleep(GAP_S)  # the caller's own work between epochs (a checkpoint, a report)
+    t2 = time.perf_counter()
     second = runner.run_epoch()
+    t3 = time.perf_counter()
     runner.shutdown()
     for m in (first, second):
         assert m["perf/fit_s"] > 0 and m["perf/update_s"] > 0 and m["perf/sample_s"] > 0
-        assert m["perf/sps"] == pytest.approx(1000 / m["perf/epoch_s"])
+        assert m["perf/sps"] * m["perf/epoch_s"] == pytest.approx(1000)  # steps per epoch
+        # The parts the loop waits for, one after the other, fit in the epoch's wall time.
+        assert m["perf/update_s"] + m["perf/fit_s"] < m["perf/epoch_s"]
+    # Against the clock read here. The first epoch is its call. The second starts where the
+    # first ended, when its sampling began: the time between the calls is part of it, and
+    # the two epochs span both calls. Outside the epochs' clocks there is only the loop's
+    # bookkeeping, well under UNCLOCKED_S (measured: 0.1 ms).
+    assert t1 - t0 - UNCLOCKED_S < first["perf/epoch_s"] <= t1 - t0
+    assert t3 - t0 - UNCLOCKED_S < first["perf/epoch_s"] + second["perf/epoch_s"] <= t3 - t0
+    assert second["perf/epoch_s"] > t3 - t2 + GAP_S - UNCLOCKED_S
+    # Sampling overlapped the first fit: from the first epoch's end the loop waited less
+    # for the second chunk than the worker took to sample it (measured: 0.6-0.7 s of
+    # sampling, ~0.2 s of it left after the fit, and the 0.2 s gap).
+    assert second["perf/epoch_s"] - second["perf/update_s"] - second["perf/fit_s"] < (
+        second["perf/sample_s"])
 
 
 def test_the_sampler_thread_runs_torch_on_one_openmp_thread(monkeypatch) -> None:
@@ -300,12 +324,25 @@ def test_any_gymnasium_env_trains_box_and_discrete() -> None:
         runner = TrialRunner(TrialSpec(algo="ppo_lagrangian", env=env, seed=0, total_steps=800,
                                        steps_per_epoch=400, envs_per_worker=4,
                                        config=SMALL))
+        models = runner.learner.models
+        before = {name: [p.detach().clone() for p in getattr(models, name).parameters()]
+                  for name in ("actor", "reward_critic")}
         while not runner.done:
             metrics = runner.run_epoch()
         runner.shutdown()
         assert runner.learner.shape.action_kind == kind
         assert metrics["train/ep_cost"] == 0.0  # no constraint: cost 0 from the vector env
-        assert np.isfinite(metrics["loss/pi"])
+        # The policy and the reward critic were updated: every layer of each moved.
+        for name, params in before.items():
+            after = list(getattr(models, name).parameters())
+            assert all(not torch.equal(a, b) for a, b in zip(after, params, strict=True)), name
+        # The updated policy is not the one that sampled (their approximate KL is 0 up to
+        # rounding, ~1e-8, for an unchanged policy; it may be negative, it is an estimate),
+        # and it does better on the surrogate than that one, whose loss is -mean(A) = 0
+        # (A standardised): seen -0.006 and -0.004.
+        assert 1e-6 < abs(metrics["policy/kl"]) < 1, (env, metrics["policy/kl"])
+        assert -1 < metrics["loss/pi"] < -1e-5, (env, metrics["loss/pi"])
+        assert np.isfinite(metrics["loss/v_r"]) and metrics["loss/v_r"] > 0
 
 
 def test_learner_device_cuda_is_used_or_refused_clearly() -> None:

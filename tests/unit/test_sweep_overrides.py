@@ -5,6 +5,7 @@ from __future__ import annotations
 import pathlib
 import re
 import textwrap
+import time
 
 import pytest
 import yaml
@@ -345,6 +346,8 @@ def test_probe_measures_here_and_is_reused_from_its_cache(tmp_path: pathlib.Path
     import json
 
     from safex.config import estimate as est
+    from safex.learners.learner import Learner
+    from safex.workers.rollout import RolloutWorker
 
     path = tmp_path / "x.yaml"
     path.write_text(textwrap.dedent("""\
@@ -355,11 +358,34 @@ def test_probe_measures_here_and_is_reused_from_its_cache(tmp_path: pathlib.Path
         budget: {total_steps: 3000, steps_per_epoch: 1000}
         """))
     spec = load_sweep(path)
+    start = time.perf_counter()
     figures = est.probe(spec, steps=300, cache=tmp_path)
+    wall = time.perf_counter() - start
     assert set(figures.sample_sps) == {"PointGoal0"} and set(figures.update_s_per_step) == {
         "ppo"}
-    assert 50 < figures.sample_sps["PointGoal0"] < 1e6
-    assert 0 < figures.update_s_per_step["ppo"] < 1.0
+    sps, update = figures.sample_sps["PointGoal0"], figures.update_s_per_step["ppo"]
+    # The probe timed 300 sampled steps and one update on 300 steps inside this call.
+    assert 300 / sps + 300 * update < wall
+    # Measured again here the same way (10 envs, the untrained policy, after a warm-up):
+    # the probe's figures are those of this machine, within what the load on it does to
+    # two timings taken seconds apart (one slowed down more than the other: seen within
+    # 1.5x on 2 loaded cores, and once outside it with two more jobs on them; 4x allowed).
+    worker = RolloutWorker("PointGoal0", 10, 0)
+    acting = Learner("ppo", worker.shape, 0, config=spec.trial_config("ppo"))
+    worker.set_weights(acting.get_weights())
+    worker.sample(100)
+    rates = []
+    for _ in range(3):  # the best of three: a timing is only ever slowed down
+        start = time.perf_counter()
+        trajectory = worker.sample(300)
+        rates.append(300 / (time.perf_counter() - start))
+    assert max(rates) / 4 < sps < 4 * max(rates), (sps, rates)
+    learner = Learner("ppo", worker.shape, 0, config=spec.trial_config("ppo"), batch_size=300)
+    start = time.perf_counter()
+    learner.update_policy([trajectory])
+    learner.fit()
+    mine = (time.perf_counter() - start) / 300
+    assert mine / 4 < update < 4 * mine, (update, mine)
     cached = tmp_path / f"probe-{est.probe_key()}.json"
     data = json.loads(cached.read_text())
     data["sample_sps"]["PointGoal0"] = 1234.0  # what a second probe must reuse, not remeasure
