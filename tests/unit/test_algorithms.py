@@ -365,3 +365,19 @@ def test_nan_advantage_raises_non_finite_with_stats(key):
         algorithm_class(key)(c, m, seed=0).update(batch)
     assert err.value.stats and any(math.isnan(v) for v in err.value.stats.values())
     assert same(params(m), before)  # raised before any optimiser step
+
+
+def test_cpo_diagnostics_are_namespaced_metrics() -> None:
+    """The case, c and line-search fraction of every CPO step are extras with a '/', which
+    the trial loop logs as metrics (flat keys never reach MLflow), equal to the flat stats
+    the step's tests read."""
+    c = cfg("cpo", cost_limit=25.0, episode_length=100)
+    m = models_for(c)
+    batch = make_batch(m, mean_ep_cost=26.0)
+    stats = algorithm_class("cpo")(c, m, seed=0).update_policy(batch)
+    for key, flat in (("cpo/case", "cpo_case"), ("cpo/c", "cpo_c"), ("cpo/nu", "cpo_nu"),
+                      ("cpo/line_search_frac", "line_search_frac"),
+                      ("cpo/expected_cost_change", "expected_cost_change"),
+                      ("cpo/surr_cost_change", "surr_cost_change")):
+        assert stats[key] == stats[flat], key
+    assert stats["cpo/c"] == pytest.approx(0.01)

@@ -141,7 +141,12 @@ class CPO(AlgorithmBase):
             kl = float(mean_kl(actor, view.inputs, old))
             entropy = float(dist.entropy().mean())
         accepted = frac is not None
-        return {
+        diagnostics = {  # namespaced, so they reach MLflow as metrics (flat keys do not)
+            "cpo/case": CPO_CASE_CODES[sol.case], "cpo/c": c, "cpo/nu": sol.nu,
+            "cpo/line_search_frac": frac or 0.0,
+            "cpo/expected_cost_change": sol.expected_cost_change,
+            "cpo/surr_cost_change": info["d_c"] if accepted else 0.0}
+        return {**diagnostics,
             "loss_pi": loss_pi,
             "kl": kl,
             "entropy": entropy,
