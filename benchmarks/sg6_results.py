@@ -90,6 +90,35 @@ def cell_table(trials: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+SWEEP = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "sg6_1m.yaml"
+
+
+def cost_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per robot: trials, measured wall time and core-hours (2 CPUs a trial, the layout
+    `--fit` gives on 2 cores), and what the plan's estimator (built-in figures) said for
+    the same trials. The measured time is the sum of the trials' epochs (`perf/epoch_s`)."""
+    from safex.config.estimate import builtin_figures, estimate
+    from safex.config.overrides import SweepOverrides
+    from safex.config.sweep import load_sweep
+
+    spec = load_sweep(SWEEP, SweepOverrides(sets=("resources.rollout_workers=1",)))
+    plans = {p.trial_id: p for p in spec.expand()}
+    wanted = [plans[t] for t in trials["trial_id"] if t in plans]
+    predicted = estimate(wanted, builtin_figures(), 1).trial_seconds
+    rows = []
+    robots = trials["env"].str.extract(r"^(Point|Car|Doggo)")[0]
+    for robot in ("Point", "Car", "Doggo"):
+        part = trials[robots == robot]
+        if part.empty:
+            continue
+        wall = float(part["wall_s"].sum())
+        est = sum(predicted.get(t, math.nan) for t in part["trial_id"])
+        rows.append({"robot": robot, "trials": len(part), "wall (h)": wall / 3600,
+                     "core-hours": 2 * wall / 3600, "estimate (h)": est / 3600,
+                     "measured / estimate": wall / est})
+    return pd.DataFrame(rows)
+
+
 def markdown(frame: pd.DataFrame, digits: int = 3) -> str:
     def fmt(v: object) -> str:
         if isinstance(v, float):
@@ -204,6 +233,9 @@ def table_markdown(trials: pd.DataFrame, boards: dict[str, pd.DataFrame],
     if "ppo1M" in boards:
         parts += ["", "Normalised by safex's own PPO at the same budget:", "",
                   markdown(boards["ppo1M"][columns])]
+    parts += ["", "Cost on the 2-core VM (one trial at a time, `--fit`; wall time summed "
+              "over the trials' epochs) against the plan's estimate (built-in figures):", "",
+              markdown(cost_table(trials), digits=2)]
     return "\n".join(parts) + "\n"
 
 
