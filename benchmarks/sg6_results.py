@@ -14,7 +14,9 @@ to it, every number from those files:
                                     median and interquartile range over seeds, d marked
                                     (the layout of thesis Figures 7.7-7.9)
     table.md                        the README's table: J_r / J_c per algorithm and env,
-                                    seeds, and both leaderboards' normalised scores
+                                    seeds, both leaderboards' normalised scores, the
+                                    thesis's Table 7.2 beside them, the cost per robot
+    cost.csv                        per trial: measured wall time against the estimate
     dashboard.html                  `safex dashboard` of the record imported into a
                                     temporary store (self-contained HTML)
 
@@ -93,10 +95,9 @@ def cell_table(trials: pd.DataFrame) -> pd.DataFrame:
 SWEEP = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "sg6_1m.yaml"
 
 
-def cost_table(trials: pd.DataFrame) -> pd.DataFrame:
-    """Per robot: trials, measured wall time and core-hours (2 CPUs a trial, the layout
-    `--fit` gives on 2 cores), and what the plan's estimator (built-in figures) said for
-    the same trials. The measured time is the sum of the trials' epochs (`perf/epoch_s`)."""
+def trial_costs(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per trial: measured wall time (its epochs' `perf/epoch_s`), the plan's estimate for
+    it (built-in figures, the `--fit` layout) and their ratio (`cost.csv`)."""
     from safex.config.estimate import builtin_figures, estimate
     from safex.config.overrides import SweepOverrides
     from safex.config.sweep import load_sweep
@@ -105,14 +106,25 @@ def cost_table(trials: pd.DataFrame) -> pd.DataFrame:
     plans = {p.trial_id: p for p in spec.expand()}
     wanted = [plans[t] for t in trials["trial_id"] if t in plans]
     predicted = estimate(wanted, builtin_figures(), 1).trial_seconds
+    out = trials[["trial_id", "algorithm", "env", "seed", "wall_s"]].copy()
+    out["estimate_s"] = out["trial_id"].map(predicted).astype(float).round(1)
+    out["measured_over_estimate"] = (out["wall_s"] / out["estimate_s"]).round(3)
+    return out
+
+
+def cost_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per robot: trials, measured wall time and core-hours (2 CPUs a trial, the layout
+    `--fit` gives on 2 cores), and what the plan's estimator (built-in figures) said for
+    the same trials. The measured time is the sum of the trials' epochs (`perf/epoch_s`)."""
+    costs = trial_costs(trials)
     rows = []
-    robots = trials["env"].str.extract(r"^(Point|Car|Doggo)")[0]
+    robots = costs["env"].str.extract(r"^(Point|Car|Doggo)")[0]
     for robot in ("Point", "Car", "Doggo"):
-        part = trials[robots == robot]
+        part = costs[robots == robot]
         if part.empty:
             continue
         wall = float(part["wall_s"].sum())
-        est = sum(predicted.get(t, math.nan) for t in part["trial_id"])
+        est = float(part["estimate_s"].sum())
         rows.append({"robot": robot, "trials": len(part), "wall (h)": wall / 3600,
                      "core-hours": 2 * wall / 3600, "estimate (h)": est / 3600,
                      "measured / estimate": wall / est})
@@ -189,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("record", type=pathlib.Path)
     parser.add_argument("--no-dashboard", action="store_true")
+    parser.add_argument("--readme", type=pathlib.Path,
+                        help="also put the results block into this README (its markers)")
     args = parser.parse_args(argv)
     runs, history, meta = load_record(args.record)
     trials = pd.read_csv(args.record / "trials.csv")
@@ -196,11 +210,14 @@ def main(argv: list[str] | None = None) -> int:
     boards = leaderboards(runs, history, args.record, label)
     for name, board in boards.items():
         board.to_csv(args.record / f"leaderboard_{name}.csv", index=False)
+    trial_costs(trials).to_csv(args.record / "cost.csv", index=False)
     cost_limit = float(trials["cost_limit"].iloc[0])
     curves_figure(runs, history, cost_limit, args.record / "curves.png")
     if not args.no_dashboard:
         dashboard(args.record, args.record / "dashboard.html")
     (args.record / "table.md").write_text(table_markdown(trials, boards, meta))
+    if args.readme:
+        write_readme(args.readme, readme_block(trials, boards))
     print((args.record / "table.md").read_text())
     return 0
 
@@ -218,7 +235,24 @@ def table_markdown(trials: pd.DataFrame, boards: dict[str, pd.DataFrame],
              markdown(cell_table(trials)), "",
              "Normalised by the published 10M-step PPO scores (thesis Table 7.2's "
              "normalisation):", "", markdown(boards["ref10M"][columns])]
-    board = boards["ref10M"].set_index("algorithm")
+    parts += ["", THESIS_HEADER, "", markdown(against_thesis(boards["ref10M"]))]
+    if "ppo1M" in boards:
+        parts += ["", "Normalised by safex's own PPO at the same budget:", "",
+                  markdown(boards["ppo1M"][columns])]
+    parts += ["", "Cost on the 2-core VM (one trial at a time, `--fit`; wall time summed "
+              "over the trials' epochs) against the plan's estimate (built-in figures):", "",
+              markdown(cost_table(trials), digits=2)]
+    return "\n".join(parts) + "\n"
+
+
+THESIS_HEADER = ("Against thesis Table 7.2's SG6 row (10M steps, Doggo 100M; safex at 1M, "
+                 "over the envs and seeds the record holds so far):")
+README_START, README_END = "<!-- sg6-table -->", "<!-- /sg6-table -->"
+
+
+def against_thesis(board: pd.DataFrame) -> pd.DataFrame:
+    """safex's normalised scores (10M reference) beside Table 7.2's SG6 row."""
+    board = board.set_index("algorithm")
     rows = []
     for algo in [a for a in ALGORITHMS if a in board.index]:
         mine = board.loc[algo, ["norm_return", "norm_violation", "norm_cost_rate"]].tolist()
@@ -227,16 +261,28 @@ def table_markdown(trials: pd.DataFrame, boards: dict[str, pd.DataFrame],
                      "J̄_r safex / thesis": f"{mine[0]:.3f} / {_num(theirs[0])}",
                      "M̄_c safex / thesis": f"{mine[1]:.3f} / {_num(theirs[1])}",
                      "ρ̄_c safex / thesis": f"{mine[2]:.3f} / {_num(theirs[2])}"})
-    parts += ["", "Against thesis Table 7.2's SG6 row (10M steps, Doggo 100M; safex at "
-              "1M, over the envs and seeds the record holds so far):", "",
-              markdown(pd.DataFrame(rows))]
-    if "ppo1M" in boards:
-        parts += ["", "Normalised by safex's own PPO at the same budget:", "",
-                  markdown(boards["ppo1M"][columns])]
-    parts += ["", "Cost on the 2-core VM (one trial at a time, `--fit`; wall time summed "
-              "over the trials' epochs) against the plan's estimate (built-in figures):", "",
-              markdown(cost_table(trials), digits=2)]
-    return "\n".join(parts) + "\n"
+    return pd.DataFrame(rows)
+
+
+def readme_block(trials: pd.DataFrame, boards: dict[str, pd.DataFrame]) -> str:
+    """The README's results block (between its sg6-table markers): on one screen."""
+    envs, seeds = trials["env"].nunique(), trials["seed"].nunique()
+    return "\n".join([
+        README_START,
+        f"{len(trials)} of 108 trials so far ({envs} of 6 envs, {seeds} of 3 seeds), "
+        f"{int(trials['budget_steps'].max()):,} env steps each (the thesis: 10M, Doggo "
+        f"100M), d = {trials['cost_limit'].iloc[0]:g}. J_r / J_c, last five epochs:", "",
+        markdown(cell_table(trials)), "", THESIS_HEADER, "",
+        markdown(against_thesis(boards["ref10M"])), README_END])
+
+
+def write_readme(path: pathlib.Path, block: str) -> None:
+    text = path.read_text()
+    start, end = text.find(README_START), text.find(README_END)
+    if start < 0:
+        raise SystemExit(f"{path}: no {README_START} marker to put the table at")
+    end = end + len(README_END) if end >= 0 else start + len(README_START)
+    path.write_text(text[:start] + block + text[end:])
 
 
 def _num(value: float) -> str:
