@@ -311,9 +311,8 @@ class SweepSpec(_Model):
     def without(self, trial_ids: Iterable[str]) -> SweepSpec:
         """The same sweep less these trials (`submit --skip-finished`: trials a store
         already holds finished); `expand` leaves them out, `skipped` lists them."""
-        spec = self.model_copy()
-        spec._source, spec._overrides, spec._raw = self._source, self._overrides, self._raw
-        spec._source_path, spec._skipped = self._source_path, frozenset(trial_ids)
+        spec = self.model_copy()  # private attributes (source, overrides, raw data) included
+        spec._skipped = frozenset(trial_ids)
         return spec
 
     @property
