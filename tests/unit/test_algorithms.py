@@ -274,7 +274,10 @@ def test_cpo_with_slack_behaves_like_trpo():
 
 # Every registered key that learns from a plain (obs, act, adv) batch: a new family is
 # covered by determinism, checkpoint and non-finite checks the moment it is registered.
-ALL = tuple(k for k in available() if get_entry(k).family != "option discovery")
+# Option discovery has its own tests; the off-policy family trains from a replay buffer
+# (tests/unit/test_offpolicy_*.py).
+ALL = tuple(k for k in available() if get_entry(k).family != "option discovery"
+            and not get_entry(k).family.startswith("off-policy"))
 # Settings under which a key's every component moves (one line per key).
 EXTRA = {
     "pid_lagrangian": {"use_beta_grad": True, "kp": 0.5},

@@ -92,6 +92,27 @@ _BUILTINS = (
      "budget:BudgetTRPO",
      "TRPO on the early-terminated MDP: an episode ends when its cost passes the limit."),
 )
+_OFF = "off-policy"
+_OFFC = "off-policy constrained"
+_BUILTINS += (
+    (_OFF, "ddpg", "offpolicy.config:DDPGConfig", "offpolicy.algorithm:DDPG",
+     "DDPG: deterministic actor, one critic, target networks (Lillicrap et al. 2016)."),
+    (_OFF, "td3", "offpolicy.config:TD3Config", "offpolicy.algorithm:TD3",
+     "TD3: twin critics, target smoothing, delayed actor (Fujimoto et al. 2018)."),
+    (_OFF, "sac", "offpolicy.config:SACConfig", "offpolicy.algorithm:SAC",
+     "SAC: squashed Gaussian, twin soft critics, learned temperature (Haarnoja et al. 2018)."),
+    (_OFFC, "ddpg_lagrangian", "offpolicy.config:DDPGLagrangianConfig",
+     "offpolicy.algorithm:DDPG",
+     "DDPG with a cost critic Q_C and a gradient multiplier on λ·Q_C in the actor's loss."),
+    (_OFFC, "td3_lagrangian", "offpolicy.config:TD3LagrangianConfig", "offpolicy.algorithm:TD3",
+     "TD3 with a cost critic Q_C and a gradient multiplier on λ·Q_C in the actor's loss."),
+    (_OFFC, "sac_lagrangian", "offpolicy.config:SACLagrangianConfig", "offpolicy.algorithm:SAC",
+     "SAC with a cost critic Q_C and a gradient multiplier on λ·Q_C in the actor's loss."),
+    (_OFFC, "td3_pid", "offpolicy.config:TD3PIDConfig", "offpolicy.algorithm:TD3",
+     "TD3 with a cost critic Q_C and the PID multiplier of thesis Algorithm 6."),
+    (_OFFC, "sac_pid", "offpolicy.config:SACPIDConfig", "offpolicy.algorithm:SAC",
+     "SAC with a cost critic Q_C and the PID multiplier of thesis Algorithm 6."),
+)
 for _family, _key, _cfg, _alg, _summary in _BUILTINS:
     register(_key, config=f"{_P}.{_cfg}", algorithm=f"{_P}.{_alg}", summary=_summary,
              family=_family)

@@ -23,6 +23,7 @@ __all__ = [
     "AlgoConfig",
     "CPOConfig",
     "CostShapingConfig",
+    "PIDGainFields",
     "PIDLagrangianConfig",
     "PPOConfig",
     "PPOLagrangianConfig",
@@ -293,9 +294,9 @@ class TRPOLagrangianConfig(TRPOConfig, _ShapingFields, _PenaltyAdvantageField,
     """
 
 
-class PIDControllerFields(_Frozen):
-    """The PID multiplier's fields (Algorithm 6, §8.5.2 smoothing, §8.7 β∇), shared by
-    pid_lagrangian (PPO's step) and trpo_pid (TRPO's), so the two cannot drift apart."""
+class PIDGainFields(_Frozen):
+    """The PID multiplier's own fields (Algorithm 6, §8.5.2 smoothing): whatever measures
+    the cost, on-policy (J_C per epoch) or off-policy (the cost critic per window)."""
 
     cost_limit: float = Field(25.0, ge=0.0)
     """Cost limit d on the mean undiscounted episodic cost; 25 as in Safety Gym (§7.4.2)."""
@@ -325,6 +326,17 @@ class PIDControllerFields(_Frozen):
 
     ema_alpha_d: float = Field(0.9, ge=0.0, lt=1.0)
     """EMA coefficient smoothing J_C for the derivative (Table 8.1: 0.9)."""
+
+    lambda_init: float = Field(0.0, ge=0.0)
+    """Initial λ (seeds the integral); 0 as in chapter 8."""
+
+    lambda_max: float | None = Field(None, gt=0.0)
+    """Optional upper bound on λ (also the anti-windup bound of the integral)."""
+
+
+class PIDControllerFields(PIDGainFields):
+    """The PID multiplier's fields (Algorithm 6, §8.5.2 smoothing, §8.7 β∇), shared by
+    pid_lagrangian (PPO's step) and trpo_pid (TRPO's), so the two cannot drift apart."""
 
     cost_scale: float = Field(1.0, gt=0.0)
     """Multiplies the cost term of the policy objective, not J_C. 1 keeps λ on the same
@@ -364,12 +376,6 @@ class PIDControllerFields(_Frozen):
     def beta_estimator(self) -> str:
         """none, grad or kl, with use_beta_grad: true read as grad."""
         return "grad" if self.use_beta_grad else self.balance
-
-    lambda_init: float = Field(0.0, ge=0.0)
-    """Initial λ (seeds the integral); 0 as in chapter 8."""
-
-    lambda_max: float | None = Field(None, gt=0.0)
-    """Optional upper bound on λ (also the anti-windup bound of the integral)."""
 
 
 class PIDLagrangianConfig(PPOConfig, _ShapingFields, PIDControllerFields):

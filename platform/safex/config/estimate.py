@@ -233,6 +233,9 @@ def probe_key() -> str:
     return f"{platform.node()}-{os.cpu_count()}cpu-{platform.machine()}-v{__version__}-{code}"
 
 
+OFF_POLICY_PROBE_UPDATES = 100
+
+
 def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None,
           refresh: bool = False) -> Figures:
     """Measure sampling steps/s per env, and the policy step's and the critics' fit
@@ -243,7 +246,7 @@ def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None
     such a batch. Cached under ``SAFEX_CACHE`` (default ~/.cache/safex) by ``probe_key()``;
     cached envs and algorithms are not measured again.
     """
-    from safex.learners.learner import Learner
+    from safex.learners import is_off_policy, make_learner
     from safex.workers.rollout import RolloutWorker
 
     path = (cache or PROBE_DIR) / f"probe-{probe_key()}.json"
@@ -256,11 +259,29 @@ def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None
     shape: Any = None
 
     first = next(iter(spec.algorithms))
+    # An off-policy learner's cost is its gradient steps, update_to_data per env step: the
+    # probe times OFF_POLICY_PROBE_UPDATES of them (no warm-up) and scales to the config's.
+    off_policy = {a: is_off_policy(a) for a in spec.algorithms}
+
+    def probe_config(algo: str) -> dict[str, Any]:
+        config = dict(spec.trial_config(algo))
+        if off_policy[algo]:
+            config.update(warmup_steps=0, update_to_data=OFF_POLICY_PROBE_UPDATES / steps)
+        return config
+
+    def gradient_step_scale(algo: str) -> float:
+        if not off_policy[algo]:
+            return 1.0
+        from safex.algorithms import make_config
+
+        ratio = make_config(algo, spec.trial_config(algo)).update_to_data
+        return ratio / (OFF_POLICY_PROBE_UPDATES / steps)
 
     def measure(env: str) -> float:
         nonlocal trajectory, shape
         worker = RolloutWorker(env, 10, 0)
-        acting = Learner(first, worker.shape, 0, config=spec.trial_config(first))
+        acting = make_learner(first, worker.shape, 0, config=probe_config(first),
+                              batch_size=steps)
         worker.set_weights(acting.get_weights())
         worker.sample(100)  # warm-up: first resets, lazy allocations
         start = time.perf_counter()
@@ -274,13 +295,13 @@ def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None
     if missing and trajectory is None:
         measure(spec.env_names[0])
     for algo in missing:
-        learner = Learner(algo, shape, 0, config=spec.trial_config(algo), batch_size=steps)
+        learner = make_learner(algo, shape, 0, config=probe_config(algo), batch_size=steps)
         start = time.perf_counter()
         learner.update_policy([trajectory])
         stepped = time.perf_counter()
         learner.fit()
         policy[algo] = (stepped - start) / steps
-        fit[algo] = (time.perf_counter() - stepped) / steps
+        fit[algo] = (time.perf_counter() - stepped) / steps * gradient_step_scale(algo)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"key": probe_key(), "sample_sps": sample,
                                 "policy_s_per_step": policy, "fit_s_per_step": fit},

@@ -38,6 +38,11 @@ class EnvShape:
     action_kind: str
     action_dim: int
     image_shape: tuple[int, ...] | None = None
+    action_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = field(
+        default=None, compare=False)
+    """(low, high) of a Box action space with finite bounds, else None. Only bounded policy
+    families (the off-policy actors) read it, through their `ModelSpec`; it is left out of
+    `as_dict` and of comparisons, so shapes written before it existed still match."""
 
     def __post_init__(self) -> None:
         if self.action_kind not in ("box", "discrete"):
@@ -58,6 +63,7 @@ class EnvShape:
     def as_dict(self) -> dict[str, Any]:
         """Plain values; without an image, the dict written before `image_shape` existed."""
         values = asdict(self)
+        del values["action_bounds"]
         if self.image_shape is None:
             del values["image_shape"]
         return values

@@ -36,7 +36,10 @@ def env_shape(observation_space: gym.Space, action_space: gym.Space, env_id: str
     if isinstance(action_space, spaces.Discrete):
         return EnvShape(obs_dim, "discrete", int(action_space.n), image_shape)
     if isinstance(action_space, spaces.Box) and len(action_space.shape) == 1:
-        return EnvShape(obs_dim, "box", int(action_space.shape[0]), image_shape)
+        low, high = action_space.low.astype(float), action_space.high.astype(float)
+        bounded = bool(np.isfinite(low).all() and np.isfinite(high).all())
+        bounds = (tuple(low.tolist()), tuple(high.tolist())) if bounded else None
+        return EnvShape(obs_dim, "box", int(action_space.shape[0]), image_shape, bounds)
     raise TypeError(f"{env_id}: action space {action_space} is neither Discrete nor a 1-D Box")
 
 

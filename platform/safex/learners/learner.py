@@ -296,7 +296,7 @@ class Learner:
             "model_spec": self.model_spec.as_dict(),
             "seed": self.seed,
             "models": {k: v.detach().cpu() for k, v in self.models.state_dict().items()},
-            "algorithm": _to_cpu(self.algorithm.state_dict()),
+            "algorithm": to_cpu(self.algorithm.state_dict()),
             "obs_stats": {k: (torch.as_tensor(v) if isinstance(v, np.ndarray) else v)
                           for k, v in self.obs_stats.state_dict().items()},
             "version": self.version,
@@ -317,11 +317,12 @@ class Learner:
         torch.set_rng_state(state["torch_rng"])
 
 
-def _to_cpu(obj: Any) -> Any:
+def to_cpu(obj: Any) -> Any:
+    """Tensors of a nested state moved to the CPU (checkpoints never hold device tensors)."""
     if isinstance(obj, torch.Tensor):
         return obj.detach().cpu()
     if isinstance(obj, Mapping):
-        return {k: _to_cpu(v) for k, v in obj.items()}
+        return {k: to_cpu(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return type(obj)(_to_cpu(v) for v in obj)
+        return type(obj)(to_cpu(v) for v in obj)
     return obj

@@ -1,6 +1,7 @@
 """Policy and value networks (torch). Import cost: torch."""
 
 from safex.models.actor_critic import ActorCritic, Critic, ModelSpec, build_models
+from safex.models.bounded_policies import DeterministicActor, QEnsemble, SquashedGaussianActor
 from safex.models.encoders import (
     ENCODERS,
     CNNEncoder,
@@ -26,13 +27,16 @@ __all__ = [
     "CNNEncoder",
     "CategoricalActor",
     "Critic",
+    "DeterministicActor",
     "EncodedPolicy",
     "GaussianActor",
     "ModelSpec",
     "ObsEncoder",
     "Policy",
     "PolicyInputs",
+    "QEnsemble",
     "RecurrentActor",
+    "SquashedGaussianActor",
     "build_models",
     "mlp",
     "register_encoder",

@@ -20,7 +20,7 @@ from torch import Tensor, nn
 from safex.core.types import EnvShape
 from safex.models.encoders import ENCODERS, EncodedPolicy, ObsEncoder
 from safex.models.networks import mlp
-from safex.models.policies import POLICY_FAMILIES, GaussianActor, Policy
+from safex.models.policies import BOUNDED_FAMILIES, POLICY_FAMILIES, GaussianActor, Policy
 
 __all__ = ["ActorCritic", "Critic", "GaussianActor", "ModelSpec", "build_models", "mlp"]
 
@@ -80,6 +80,8 @@ class ModelSpec:
     entry of `safex.models.ENCODERS` ("cnn") that the policy and each critic run on the
     observation before their MLPs, or "none"; ``image_shape`` (H, W, C) is the image at the
     end of the observation that a "cnn" encoder reads (empty without one).
+    ``action_low``/``action_high``: the Box bounds a bounded family (`BOUNDED_FAMILIES`,
+    the off-policy actors) squashes its actions into; empty for every other family.
     """
 
     obs_dim: int
@@ -95,6 +97,8 @@ class ModelSpec:
     context_dim: int = 32
     encoder: str = "none"
     image_shape: tuple[int, ...] = ()
+    action_low: tuple[float, ...] = ()
+    action_high: tuple[float, ...] = ()
 
     @classmethod
     def from_config(cls, shape: EnvShape, config: Any) -> ModelSpec:
@@ -118,6 +122,13 @@ class ModelSpec:
                                  f"{', '.join(sorted(ENCODERS))}")
             fields["encoder"] = encoder
             fields["image_shape"] = tuple(shape.image_shape or ())
+        if fields["policy"] in BOUNDED_FAMILIES:
+            if shape.discrete:
+                raise ValueError(f"policy {fields['policy']!r} needs a Box action space")
+            low, high = shape.action_bounds or ((-1.0,) * shape.action_dim,
+                                                (1.0,) * shape.action_dim)
+            fields["action_low"] = tuple(float(x) for x in low)
+            fields["action_high"] = tuple(float(x) for x in high)
         return cls(shape.obs_dim, shape.action_kind, shape.action_dim, **fields)
 
     @classmethod
@@ -126,6 +137,9 @@ class ModelSpec:
         values["hidden_sizes"] = tuple(int(h) for h in values["hidden_sizes"])
         if "image_shape" in values:
             values["image_shape"] = tuple(int(n) for n in values["image_shape"])
+        for bound in ("action_low", "action_high"):
+            if bound in values:
+                values[bound] = tuple(float(x) for x in values[bound])
         return cls(**values)
 
     def as_dict(self) -> dict[str, Any]:
@@ -135,6 +149,8 @@ class ModelSpec:
         values = asdict(self)
         if self.encoder == "none" and not self.image_shape:
             del values["encoder"], values["image_shape"]
+        if not self.action_low:
+            del values["action_low"], values["action_high"]
         return values
 
     @property

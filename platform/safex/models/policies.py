@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from safex.models.actor_critic import ModelSpec
 
 __all__ = [
+    "BOUNDED_FAMILIES",
     "POLICY_FAMILIES",
     "ActResult",
     "CategoricalActor",
@@ -285,10 +286,16 @@ def _lstm_policy(spec: ModelSpec) -> Policy:
 
 
 POLICY_FAMILIES: dict[str, Callable[[Any], Policy]] = {"mlp": _mlp_policy, "lstm": _lstm_policy}
+#: Families whose actions stay inside the env's Box bounds (their `ModelSpec` carries them).
+BOUNDED_FAMILIES: set[str] = set()
 
 
-def register_policy(name: str, builder: Callable[[Any], Policy]) -> None:
-    """Add a policy family (`builder(spec: ModelSpec) -> Policy`); names are never reused."""
+def register_policy(name: str, builder: Callable[[Any], Policy], bounded: bool = False) -> None:
+    """Add a policy family (`builder(spec: ModelSpec) -> Policy`); names are never reused.
+    `bounded`: the family squashes actions into the action bounds, which `ModelSpec` then
+    records (`action_low`, `action_high`)."""
     if name in POLICY_FAMILIES:
         raise ValueError(f"policy family {name!r} is already registered")
     POLICY_FAMILIES[name] = builder
+    if bounded:
+        BOUNDED_FAMILIES.add(name)

@@ -27,7 +27,7 @@ from safex.algorithms.config_budget import env_transform_of
 from safex.config.trial import TrialSpec
 from safex.core.checkpoint import load_checkpoint, save_checkpoint
 from safex.core.types import Trajectory, UpdateStats
-from safex.learners.actor import LearnerActor
+from safex.learners.actor import learner_actor
 from safex.orchestration.trial import TrialLoop
 from safex.workers.actor import RolloutWorkerActor
 
@@ -77,7 +77,7 @@ class RayExecutor:
             else {"num_cpus": learner_cpus})
         if gpu:
             learner_options["num_gpus"] = 1
-        self.learner = LearnerActor.options(**learner_options).remote(
+        self.learner = learner_actor(spec.algo).options(**learner_options).remote(
             spec.algo, self.shape, spec.seed, config=spec.config,
             batch_size=spec.steps_per_epoch, device=device)
         self.worker_restarts = 0

@@ -93,6 +93,13 @@ def epoch_metrics(trajectories: Sequence[Trajectory], stats: UpdateStats,
     }
 
 
+def _policy_lag(spec: TrialSpec) -> int:
+    """The lag in windows a trial's config allows (on-policy: any; the orders agree)."""
+    from safex.algorithms import registry
+
+    return int(getattr(registry.make_config(spec.algo, spec.config), "max_policy_lag", 1))
+
+
 def _load1() -> float:
     """1-minute load average (NaN where the platform has none)."""
     try:
@@ -135,7 +142,9 @@ class TrialLoop:
     def __init__(self, spec: TrialSpec, executor: Executor, overlap: bool = True) -> None:
         self.spec = spec
         self.executor = executor
-        self.overlap = overlap
+        # An off-policy learner trains in `fit`: overlapping it with the next window's
+        # sampling is a policy lag of one window, which `max_policy_lag: 0` rules out.
+        self.overlap = overlap and _policy_lag(spec) > 0
         self.epoch = 0
         self.totals = {"steps": 0.0, "cost": 0.0}
         self.history: list[dict[str, float]] = []
@@ -240,7 +249,7 @@ class LocalExecutor:
     def __init__(self, spec: TrialSpec, device: str = "cpu", sampler: str = "thread") -> None:
         from safex.algorithms import registry
         from safex.algorithms.config_budget import env_transform_of
-        from safex.learners.learner import Learner
+        from safex.learners import make_learner
 
         if sampler not in SAMPLERS:
             raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
@@ -256,8 +265,8 @@ class LocalExecutor:
                                       spec.num_workers, env_transform=transform)
         self.shape = self.sampling.shape
         try:
-            self.learner = Learner(spec.algo, self.shape, spec.seed, config=spec.config,
-                                   batch_size=spec.steps_per_epoch, device=device)
+            self.learner = make_learner(spec.algo, self.shape, spec.seed, config=spec.config,
+                                        batch_size=spec.steps_per_epoch, device=device)
         except BaseException:
             self.shutdown()
             raise
