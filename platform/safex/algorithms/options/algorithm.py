@@ -151,10 +151,13 @@ class _OptionDiscovery(ActorCriticAlgorithm):
         return term
 
     def advantages(self, batch: Batch) -> Tensor:
-        """Â_t of §4.8.1 per batch row (see the module doc and `extrinsic_advantage`)."""
+        """Â_t of §4.8.1 per batch row (see the module doc and `extrinsic_advantage`). An
+        exploration bonus lives in ``adv_r`` (its GAE deltas), so a batch with one counts
+        as rewarded: "when_rewarded" must not drop the bonus with the critic's residual."""
         term = self._trajectory_term(batch)
+        bonus = any(hasattr(aux, "advantage_bonus") for aux in self.auxiliaries)
         if (self.kind != "diayn" and self.config.extrinsic_advantage == "when_rewarded"
-                and not any(np.any(chunk.rewards) for chunk in batch.chunks)):
+                and not bonus and not any(np.any(chunk.rewards) for chunk in batch.chunks)):
             return term
         return standardize(batch.adv_r.float()) + term
 

@@ -64,15 +64,16 @@ class OptionConfig(AlgoConfig):
     does not describe its decoder's inputs beyond §4.8.2). Why: the point task's deltas are
     small (hundredths), and Adam at 10⁻³ moves each input weight by at most ~10⁻³ a step, so a
     decoder on raw deltas needs thousands of steps before its inputs move its LSTM at all.
-    Measured (benchmarks/README, issue 17): point task, curriculum, seed 10, 50 paths per
-    iteration: without it K stayed 2 for 1,649 iterations; with it K reached 61 by
-    iteration 1,083."""
+    Measured (benchmarks/README.md, the VALOR section): point task, curriculum, seed 10,
+    50 paths per iteration: without it K stayed 2 for 1,649 iterations; with it K reached
+    61 by iteration 1,083."""
 
     extrinsic_advantage: Literal["always", "when_rewarded"] = "always"
     """VALOR, VIC: "always" adds normalize(G_t − V(s_t, c)) as §4.8.1 writes it;
     "when_rewarded" leaves it out of a batch whose extrinsic rewards are all zero (the option
     tasks but Ant), where it is only the critic's residual −V scaled to unit variance: noise
-    as large as the decoder's signal. DIAYN's return holds its decoder reward: always kept."""
+    as large as the decoder's signal. DIAYN's return holds its decoder reward: always kept.
+    With an `exploration` block the term holds the bonus, so it is always kept then too."""
 
     curriculum: bool = True
     """Grow K by eq. 4.5 when E[log P_D(c|τ)] ≥ log 0.86; False samples all K_max contexts."""
