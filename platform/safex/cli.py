@@ -33,6 +33,12 @@ def _cmd_envs(args: argparse.Namespace) -> int:
         rows += [(t.env_id, "cpo", t.robot.capitalize(), t.kind.capitalize(), "-",
                   str(t.obs_dim), str(t.act_dim), ", ".join(t.constrained_kinds),
                   " ".join(f"{k}:{v}" for k, v in t.params.items())) for t in CPO_TASKS.values()]
+        from safex.envs.velocity import VELOCITY_TASKS
+
+        rows += [(t.env_id, "velocity", t.robot, "Velocity", "-", str(t.obs_dim),
+                  str(t.act_dim), "velocity",
+                  f"cost 1 if {'v_x' if t.measure == 'x' else '|v_xy|'} > {t.threshold}")
+                 for t in VELOCITY_TASKS.values()]
         from safex.envs.memory import ENV_ID as MEMORY_ID
         from safex.envs.sparse import TASKS as SPARSE_TASKS
 
@@ -169,7 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("envs", help="list the environments (Safety Gym and CPO tasks)")
+    p = sub.add_parser("envs", help="list the environments (Safety Gym, CPO, Safe "
+                       "Velocity and the other tasks)")
     p.add_argument("--level", type=int, choices=(0, 1, 2), help="only this level")
     p.set_defaults(handler=_cmd_envs)
 

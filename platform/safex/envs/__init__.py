@@ -3,7 +3,9 @@
 Importing this package registers the 27 ids `Safexp-{Point,Car,Doggo}{Goal,Button,Push}{0,1,2}-v0`
 with gymnasium, and their vision variants `Safexp-PointGoal1Vision-v0` ... (the robot
 camera's 60x40 RGB image instead of lidar). Inside safex, short names such as `PointGoal1`
-and `PointGoal1Vision` work everywhere.
+and `PointGoal1Vision` work everywhere. The other families register here too: the CPO tasks,
+the exploration and option tasks, and Safety-Gymnasium's Safe Velocity tasks
+(`SafetyHalfCheetahVelocity-v1` ..., `safex.envs.velocity`).
 
 It also picks MuJoCo's OpenGL backend for rendering when the user has not: `MUJOCO_GL=egl`
 (headless; Mesa's software renderer without a GPU) if MUJOCO_GL is unset and there is no
@@ -25,6 +27,7 @@ from safex.envs import cpo as _cpo
 from safex.envs import memory as _memory
 from safex.envs import options as _options
 from safex.envs import sparse as _sparse
+from safex.envs import velocity as _velocity
 from safex.envs.suite import (
     SUITE,
     VISION_SUITE,
@@ -116,3 +119,4 @@ _memory.register()
 _cpo.register()
 _sparse.register()
 _options.register()
+_velocity.register()

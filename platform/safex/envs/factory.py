@@ -1,6 +1,6 @@
 """One way to name and build any environment safex can train on.
 
-Four families share one id space:
+Five families share one id space:
 
 * ``safety-gym``: our Safety Gym rebuild, by short name (``PointGoal1``) or full id
   (``Safexp-PointGoal1-v0``); the canonical form is the short name.
@@ -8,6 +8,8 @@ Four families share one id space:
   (``original:PointGoal1``, ``external:PYTHON:ENV_ID``; see ``safex.envs.external``).
 * ``cpo``: the CPO tasks of thesis ch. 6 (``PointCircle`` or ``safex/PointCircle-v0``;
   see ``safex.envs.cpo``); the canonical form is the short name.
+* ``velocity``: Safety-Gymnasium's Safe Velocity tasks (``HalfCheetahVelocity`` or
+  ``SafetyHalfCheetahVelocity-v1``; v0 by full id only; see ``safex.envs.velocity``).
 * ``gymnasium``: any other id in gymnasium's registry (``CartPole-v1``, ``HalfCheetah-v5``).
 
 Envs of every family expose ``info["cost"]`` when they have a constraint; the vector env
@@ -23,6 +25,7 @@ import gymnasium as gym
 
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
 from safex.envs.suite import SUITE, UnknownEnvError, resolve_env_name
+from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name
 
 __all__ = ["EXTERNAL_PREFIXES", "env_family", "make_env", "resolve_env_id"]
 
@@ -30,12 +33,14 @@ EXTERNAL_PREFIXES = ("original:", "external:")
 
 
 def env_family(env_id: str) -> str:
-    """``safety-gym``, ``external``, ``cpo`` or ``gymnasium`` for an id `resolve_env_id`
-    accepts."""
+    """``safety-gym``, ``external``, ``cpo``, ``velocity`` or ``gymnasium`` for an id
+    `resolve_env_id` accepts."""
     if env_id.startswith(EXTERNAL_PREFIXES):
         return "external"
     if resolve_cpo_name(env_id) is not None:
         return "cpo"
+    if resolve_velocity_name(env_id) is not None:
+        return "velocity"
     try:
         resolve_env_name(env_id)
     except UnknownEnvError:
@@ -64,14 +69,19 @@ def resolve_env_id(name: str) -> str:
     cpo = resolve_cpo_name(name)
     if cpo is not None:
         return cpo
+    velocity = resolve_velocity_name(name)
+    if velocity is not None:
+        return velocity
     try:
         gym.spec(name)
     except gym.error.Error as exc:
-        close = difflib.get_close_matches(name, [*SUITE, *CPO_TASKS, *gym.registry], n=3)
+        candidates = dict.fromkeys([*SUITE, *CPO_TASKS, *VELOCITY_TASKS, *gym.registry])
+        close = difflib.get_close_matches(name, list(candidates), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
         raise UnknownEnvError(
             f"unknown environment {name!r}: not a Safety Gym env (e.g. PointGoal1, "
-            f"Safexp-PointGoal1-v0), not a CPO task ({', '.join(CPO_TASKS)}), not "
+            f"Safexp-PointGoal1-v0), not a CPO task ({', '.join(CPO_TASKS)}), not a Safe "
+            f"Velocity task (HalfCheetahVelocity ... or SafetyHalfCheetahVelocity-v1), not "
             f"'original:ENV' / 'external:PYTHON:ENV', and not a "
             f"registered gymnasium id ({exc}).{hint}") from None
     return name
@@ -93,4 +103,8 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         from safex.envs.cpo.make import make_cpo_env
 
         return make_cpo_env(env_id, **kwargs)
+    if family == "velocity":
+        from safex.envs.velocity.env import make_velocity_env
+
+        return make_velocity_env(env_id, **kwargs)
     return gym.make(env_id, **kwargs)

@@ -130,7 +130,7 @@ def render_kwargs(env: str, video: VideoSettings) -> dict[str, Any]:
     if family in ("safety-gym", "cpo"):  # our MuJoCo envs: cameras track/overhead/vision
         return {"render_mode": "rgb_array", "camera": video.camera, "width": video.width,
                 "height": video.height}
-    if family == "gymnasium":
+    if family in ("gymnasium", "velocity"):  # gymnasium's MuJoCo renderer
         return {"render_mode": "rgb_array"}  # its own size; frames are resized
     raise ValueError(f"{env}: videos need an env that renders in this process; envs bridged "
                      "from another interpreter (original:, external:) do not")
