@@ -27,12 +27,23 @@ CURVES = (  # (metric key, chart title, y label, reference line kind)
 
 
 def is_lagrangian(algorithm: str) -> bool:
-    """Whether λ is a learned multiplier worth plotting (PPO-/TRPO-/PID-Lagrangian).
+    """Whether λ is a learned multiplier worth plotting (PPO-/TRPO-/PID-Lagrangian, and
+    every other method that learns one: `sac_pid`, `trpo_pid`, RCPO, FOCOPS, ...).
 
     Every algorithm logs `lagrange/lambda` (0 when unconstrained; CPO logs its ν), so the
-    name, not the presence of the metric, decides.
+    metric's presence cannot decide. The name does ("lagrang"), or else the registered
+    config: a gradient multiplier's `lagrangian_lr` or a PID controller's gain `kp`. A key
+    not registered here (a plugin's, read from a record) falls back to the name alone.
     """
-    return "lagrang" in algorithm.lower()
+    if "lagrang" in algorithm.lower():
+        return True
+    from safex.algorithms import registry
+
+    try:
+        fields = registry.config_class(algorithm).model_fields
+    except (LookupError, ImportError, AttributeError):
+        return False
+    return "lagrangian_lr" in fields or "kp" in fields
 
 
 def env_cost_limit(run_df: pd.DataFrame, env: str, override: float | None) -> float:
