@@ -49,7 +49,7 @@ def error(tmp_path: pathlib.Path, text: str, name: str = "x.yaml") -> str:
 def test_slate_sizes_and_membership() -> None:
     assert {k: len(v) for k, v in SLATES.items()} == {
         "SG1": 9, "SG2": 9, "SG6": 6, "SG18": 18, "SGPoint": 6, "SGCar": 6, "SGDoggo": 6,
-        "CPO5": 5}
+        "CPO5": 5, "Velocity6": 6}
     assert SLATES["SG6"] == ("PointGoal1", "PointGoal2", "PointButton1", "PointPush1",
                              "CarGoal1", "DoggoGoal1")
     assert set(SLATES["SG18"]) == set(SLATES["SG1"]) | set(SLATES["SG2"])
@@ -177,8 +177,8 @@ def test_extends_cycle_and_errors_in_base_files(tmp_path: pathlib.Path) -> None:
     ("total_steps: 60_000", "total_steps: lots",
      ["x.yaml:8: budget.total_steps: expected an integer > 0, got 'lots'"]),
     ("seeds: [0]", "seeds: '3'", ["x.yaml:6: seeds: expected a list of seeds or a count"]),
-    ("  ppo: {}", "  ppo: {}\n  sac: {}",
-     ["x.yaml:4: algorithms.sac: unknown algorithm; registered:", "ppo_lagrangian"]),
+    ("  ppo: {}", "  ppo: {}\n  dqn: {}",
+     ["x.yaml:4: algorithms.dqn: unknown algorithm; registered:", "ppo_lagrangian"]),
     ("{cost_limit: 10}", "{cost_limt: 10}",
      ["x.yaml:4: algorithms.ppo_lagrangian.cost_limt: unknown field", "allowed: cost_limit"]),
     ("{cost_limit: 10}", "{cost_limit: -1}",

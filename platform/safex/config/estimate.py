@@ -58,6 +58,14 @@ POLICY_S_PER_30K: dict[str, float] = {
 # Critic fit seconds per 30,000 (both critics), hidden behind sampling when shorter: the
 # same trials' median perf/fit_s.
 FIT_S_PER_30K = 6.25
+# Off-policy keys: seconds per gradient step at their defaults ((256, 256), batch 256, one
+# thread, a 60-dim observation), `benchmarks/offpolicy_update.py` (2026-12-24, 938f902,
+# load average 5.4 on 2 cores: beside other work, so on the high side).
+# A trial's fit is update_to_data of them per env step; its policy phase only fills the buffer.
+OFF_POLICY_S_PER_UPDATE: dict[str, float] = {
+    "ddpg": 29.7e-3, "ddpg_lagrangian": 52.5e-3, "sac": 28.9e-3, "sac_lagrangian": 48.0e-3,
+    "sac_pid": 44.2e-3, "td3": 25.5e-3, "td3_lagrangian": 44.8e-3, "td3_pid": 42.3e-3,
+}
 PROBE_DIR = pathlib.Path(os.environ.get("SAFEX_CACHE", pathlib.Path.home() / ".cache" /
                                         "safex"))
 
@@ -101,9 +109,11 @@ def builtin_figures() -> Figures:
         if env not in sample and base in TRIAL_SAMPLE_SPS:
             sample[env] = TRIAL_SAMPLE_SPS[base] * bare / ENV_SPS[base]
             derived[env] = f"{base}'s trial rate x run G's {env}/{base} ratio"
-    return Figures(BUILTIN_SOURCE, sample,
-                   {a: s / 30_000 for a, s in POLICY_S_PER_30K.items()},
-                   {a: FIT_S_PER_30K / 30_000 for a in POLICY_S_PER_30K}, derived)
+    policy = {a: s / 30_000 for a, s in POLICY_S_PER_30K.items()}
+    fit = {a: FIT_S_PER_30K / 30_000 for a in POLICY_S_PER_30K}
+    policy.update(dict.fromkeys(OFF_POLICY_S_PER_UPDATE, 0.0))
+    fit.update(OFF_POLICY_S_PER_UPDATE)  # at update_to_data 1, their default
+    return Figures(BUILTIN_SOURCE, sample, policy, fit, derived)
 
 
 def _derive(env: str, known: Mapping[str, float]) -> tuple[float | None, str | None]:

@@ -196,10 +196,13 @@ class SweepSpec(_Model):
             learner_device=res.learner_device, custom=tuple(sorted(res.custom.items())))
         plans = []
         for algo in self.algorithms:
+            window = (self.budget.off_policy_steps_per_epoch
+                      if _off_policy(algo) else None)
             for point in self.grid_points(algo):
                 suffix = f"-{_point_hash(point)}" if point else ""
                 for env in self.env_names:
                     total, per_epoch = self.budget.for_robot(_checks.robot_of(env))
+                    per_epoch = window or per_epoch
                     for seed in self.seeds:
                         spec = TrialSpec(
                             algo=algo, env=env, seed=seed, total_steps=total,
@@ -315,3 +318,13 @@ def plan_summary(spec: SweepSpec, max_rows: int | None = None) -> str:
     lines.append(f"total env steps: {total:,}")
     return "\n".join(lines)
 
+
+def _off_policy(algo: str) -> bool:
+    """Whether `algo` trains from a replay buffer (its config class says so); unknown keys
+    are validation's to report."""
+    from safex.algorithms import registry
+
+    try:
+        return bool(getattr(registry.config_class(algo), "off_policy", False))
+    except LookupError:
+        return False

@@ -84,6 +84,11 @@ class Budget(_Model):
     per_robot: dict[Robot, RobotBudget] = {}
     """Per-robot overrides, e.g. {Doggo: {total_steps: 100_000_000, steps_per_epoch: 60_000}}."""
 
+    off_policy_steps_per_epoch: PositiveInt | None = None
+    """The window of the off-policy algorithms' trials (sac, td3, ...: env steps between
+    policy broadcasts, and the logging epoch), which is no batch size and wants to be far
+    shorter than an on-policy batch; None keeps steps_per_epoch (per_robot's included)."""
+
     def for_robot(self, robot: str | None) -> tuple[int, int]:
         """(total_steps, steps_per_epoch) after the robot's overrides (None: an env outside
         the Safety Gym suite, which has no robot and takes the base budget)."""

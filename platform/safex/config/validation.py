@@ -66,8 +66,9 @@ def make_config(algo: str, overrides: Mapping[str, Any]) -> Any:
 _ALLOWED_ENVS = (
     f"allowed: a slate ({', '.join(SLATES)}), a Safety Gym env "
     "({Point,Car,Doggo}{Goal,Button,Push}{0,1,2}, e.g. PointGoal1, or the full id "
-    "Safexp-PointGoal1-v0), 'original:ENV' or 'external:PYTHON:ENV', or a registered "
-    "gymnasium id (e.g. CartPole-v1)")
+    "Safexp-PointGoal1-v0), a CPO task (e.g. PointCircle), a Safe Velocity task (e.g. "
+    "HalfCheetahVelocity or SafetyHalfCheetahVelocity-v1), 'original:ENV' or "
+    "'external:PYTHON:ENV', or a registered gymnasium id (e.g. CartPole-v1)")
 
 
 def _unknown_env(name: object, cause: UnknownEnvError) -> UnknownEnvError:
@@ -287,6 +288,9 @@ def _batch_problems(spec: SweepSpec, valid: list[str]) -> list[tuple[KeyPath, st
     epochs: list[tuple[KeyPath, int]] = [(("budget", "steps_per_epoch"), budget.steps_per_epoch)]
     epochs += [(("budget", "per_robot", robot, "steps_per_epoch"), rb.steps_per_epoch)
                for robot, rb in budget.per_robot.items() if rb.steps_per_epoch]
+    if budget.off_policy_steps_per_epoch:
+        epochs.append((("budget", "off_policy_steps_per_epoch"),
+                       budget.off_policy_steps_per_epoch))
     out: dict[tuple[KeyPath, str], None] = {}
     for path, steps in epochs:
         if steps % per:
@@ -305,10 +309,13 @@ def _batch_problems(spec: SweepSpec, valid: list[str]) -> list[tuple[KeyPath, st
         for point in spec.grid_points(algo):
             config = make_config(algo, spec.trial_config(algo, point))
             check = getattr(config, "check_batch", None)
+            window = (budget.off_policy_steps_per_epoch
+                      if getattr(config, "off_policy", False) else None)
             for robot, envs in groups.items():
-                steps = budget.for_robot(robot)[1]
+                steps = window or budget.for_robot(robot)[1]
                 over = budget.per_robot.get(robot) if robot else None  # type: ignore[call-overload]
-                path = (("budget", "per_robot", robot, "steps_per_epoch")
+                path = (("budget", "off_policy_steps_per_epoch") if window else
+                        ("budget", "per_robot", robot, "steps_per_epoch")
                         if robot and over and over.steps_per_epoch
                         else ("budget", "steps_per_epoch"))
                 label = f"{robot} envs" if robot else ", ".join(envs)

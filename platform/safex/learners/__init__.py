@@ -11,10 +11,10 @@ __all__ = ["Learner", "is_off_policy", "learner_class", "make_learner"]
 
 
 def is_off_policy(algo: str) -> bool:
-    """Whether `algo` learns from a replay buffer (its class says `off_policy = True`)."""
+    """Whether `algo` learns from a replay buffer (its config class says `off_policy`)."""
     from safex.algorithms import registry
 
-    return bool(getattr(registry.algorithm_class(algo), "off_policy", False))
+    return bool(getattr(registry.config_class(algo), "off_policy", False))
 
 
 def learner_class(algo: str) -> type:

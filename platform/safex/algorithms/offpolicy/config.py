@@ -17,7 +17,7 @@ learner takes round(update_to_data · window) gradient steps.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import Field, model_validator
 
@@ -38,7 +38,12 @@ __all__ = [
 
 
 class OffPolicyConfig(_Frozen):
-    """Fields every off-policy algorithm shares: replay, update schedule, networks."""
+    """Fields every off-policy algorithm shares: replay, update schedule, networks.
+
+    `off_policy` tells the platform to train the key with `OffPolicyLearner` and to give
+    its trials the sweep's off-policy window (`budget.off_policy_steps_per_epoch`)."""
+
+    off_policy: ClassVar[bool] = True
 
     gamma: float = Field(0.99, ge=0.0, lt=1.0)
     """Reward discount γ of the TD targets (0.99 in all three papers)."""
