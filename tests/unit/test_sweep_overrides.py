@@ -405,3 +405,28 @@ def test_probe_measures_here_and_is_reused_from_its_cache(tmp_path: pathlib.Path
     data.pop("policy_s_per_step")
     cached.write_text(json.dumps(data))
     assert est.cached_probe(tmp_path) is None
+
+
+@pytest.mark.slow
+def test_probe_measures_whole_episode_and_off_policy_algorithms(tmp_path):
+    """Option discovery learns from whole episodes only (the probe's 300 steps are not):
+    it is timed on one chunk of the sweep's own layout. An off-policy key is timed on
+    gradient steps, scaled to its update_to_data."""
+    import safex.config.estimate as est
+
+    path = tmp_path / "mixed.yaml"
+    path.write_text(textwrap.dedent("""\
+        name: mixed
+        algorithms:
+          valor: {hidden_sizes: [16], num_contexts: 4}
+          td3: {hidden_sizes: [16], update_to_data: 2.0, warmup_steps: 650, batch_size: 64}
+        envs: [safex/OptionPoint-v0]
+        seeds: [0]
+        budget: {total_steps: 1300, steps_per_epoch: 650}
+        resources: {rollout_workers: 1, envs_per_worker: 10}
+        """))
+    figures = est.probe(load_sweep(path), steps=300, cache=tmp_path)
+    assert set(figures.policy_s_per_step) == {"valor", "td3"}
+    assert figures.fit_s_per_step["valor"] > 0
+    # td3: 100 timed gradient steps over 300 env steps, scaled to 2 per env step
+    assert figures.fit_s_per_step["td3"] > 20 * figures.policy_s_per_step["td3"]

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "DuplicateAlgorithmError", "UnknownAlgorithmError"]
+__all__ = ["ConfigError", "DuplicateAlgorithmError", "IncompleteEpisodesError",
+           "UnknownAlgorithmError"]
 
 
 class ConfigError(ValueError):
@@ -18,3 +19,8 @@ class UnknownAlgorithmError(LookupError):
 
 class DuplicateAlgorithmError(ValueError):
     """An algorithm key is already taken; keys are stable names and never overwritten."""
+
+
+class IncompleteEpisodesError(ValueError):
+    """A batch holds unfinished episodes and the algorithm learns from whole ones only
+    (option discovery's decoders read complete trajectories)."""

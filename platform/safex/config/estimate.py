@@ -28,6 +28,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from safex.algorithms.errors import IncompleteEpisodesError
 from safex.config.sweep import SweepSpec, TrialPlan
 from safex.envs.suite import SUITE, VISION_SUITE
 
@@ -304,14 +305,29 @@ def probe(spec: SweepSpec, steps: int = 3_000, cache: pathlib.Path | None = None
     missing = [a for a in spec.algorithms if a not in policy or a not in fit]
     if missing and trajectory is None:
         measure(spec.env_names[0])
-    for algo in missing:
-        learner = make_learner(algo, shape, 0, config=probe_config(algo), batch_size=steps)
+    def timed_update(algo: str, chunk: Any, rows: int) -> tuple[float, float]:
+        """(policy-step, fit) seconds per env step of one update on `chunk`."""
+        learner = make_learner(algo, chunk_shape, 0, config=probe_config(algo), batch_size=rows)
         start = time.perf_counter()
-        learner.update_policy([trajectory])
+        learner.update_policy([chunk])
         stepped = time.perf_counter()
         learner.fit()
-        policy[algo] = (stepped - start) / steps
-        fit[algo] = (time.perf_counter() - stepped) / steps * gradient_step_scale(algo)
+        return ((stepped - start) / rows,
+                (time.perf_counter() - stepped) / rows * gradient_step_scale(algo))
+
+    for algo in missing:
+        chunk_shape = shape
+        try:
+            policy[algo], fit[algo] = timed_update(algo, trajectory, steps)
+        except IncompleteEpisodesError:
+            # Whole episodes only (option discovery): one chunk of the sweep's own layout.
+            trial = next(p.spec for p in spec.expand() if p.spec.algo == algo)
+            worker = RolloutWorker(trial.env, trial.envs_per_worker, 0)
+            chunk_shape = worker.shape
+            worker.set_weights(make_learner(algo, chunk_shape, 0, config=probe_config(algo))
+                               .get_weights())
+            chunk = worker.sample(trial.steps_per_worker)
+            policy[algo], fit[algo] = timed_update(algo, chunk, trial.steps_per_worker)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"key": probe_key(), "sample_sps": sample,
                                 "policy_s_per_step": policy, "fit_s_per_step": fit},

@@ -26,6 +26,7 @@ import torch
 from torch import Tensor
 
 from safex.algorithms.base import Batch, check_finite, standardize
+from safex.algorithms.errors import IncompleteEpisodesError
 from safex.algorithms.options.config import OptionConfig
 from safex.algorithms.options.curriculum import THRESHOLD, grow
 from safex.algorithms.options.decoders import MLPDecoder, SequenceDecoder
@@ -110,7 +111,7 @@ class _OptionDiscovery(ActorCriticAlgorithm):
             episodes = complete_episodes(chunk)
             covered = sum(e.stop - e.start for e in episodes)
             if covered != chunk.num_steps:
-                raise ValueError(
+                raise IncompleteEpisodesError(
                     f"{self.kind}: a worker chunk holds {chunk.num_steps - covered} steps of "
                     "unfinished episodes; choose steps_per_epoch so that each env's rows "
                     "per chunk are a multiple of the episode length")
