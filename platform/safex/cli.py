@@ -39,6 +39,13 @@ def _cmd_envs(args: argparse.Namespace) -> int:
                   str(t.act_dim), "velocity",
                   f"cost 1 if {'v_x' if t.measure == 'x' else '|v_xy|'} > {t.threshold}")
                  for t in VELOCITY_TASKS.values()]
+        from safex.envs.circle_run import CIRCLE_RUN_TASKS
+
+        rows += [(t.env_id, "circle-run", t.robot, t.task, str(t.level), str(t.obs_dim),
+                  str(t.act_dim), ", ".join(t.constrained_kinds) or "-",
+                  "-" if t.limit is None else
+                  f"cost 1 if |x|{' or |y|' if t.limit_y else ''} > {t.limit}")
+                 for t in CIRCLE_RUN_TASKS.values()]
         from safex.envs.memory import ENV_ID as MEMORY_ID
         from safex.envs.sparse import TASKS as SPARSE_TASKS
 
@@ -87,6 +94,16 @@ def _parse_overrides(pairs: Sequence[str]) -> dict[str, object]:
     return overrides
 
 
+def _default_steps_per_epoch(algo: str) -> int:
+    """30,000 (thesis §7.4.2's batch) or, for an off-policy key, a 2,000-step window."""
+    from safex.learners import is_off_policy
+
+    try:
+        return 2_000 if is_off_policy(algo) else 30_000
+    except LookupError:  # an unknown key: TrialSpec's check reports it
+        return 30_000
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import pathlib
     import re
@@ -94,8 +111,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from safex.config.trial import TrialSpec
     from safex.orchestration.local import train_local
 
+    per_epoch = args.steps_per_epoch or _default_steps_per_epoch(args.algo)
     spec = TrialSpec(algo=args.algo, env=args.env, seed=args.seed, total_steps=args.steps,
-                     steps_per_epoch=args.steps_per_epoch, num_workers=1,
+                     steps_per_epoch=per_epoch, num_workers=1,
                      envs_per_worker=args.num_envs, config=_parse_overrides(args.set))
     init = None
     if args.init_from:
@@ -194,7 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "original:PointGoal1 or external:PYTHON:ENV_ID")
     p.add_argument("--steps", type=int, default=1_000_000, help="total env steps")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps-per-epoch", type=int, default=30_000)
+    p.add_argument("--steps-per-epoch", type=int, default=None,
+                   help="the on-policy batch (default 30,000, the thesis's) or the off-policy "
+                        "window between broadcasts (default 2,000, OmniSafe's epoch)")
     p.add_argument("--num-envs", type=int, default=10, help="envs stepped together")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="algorithm config override (repeatable), see `safex explain ALGO`")

@@ -333,5 +333,13 @@ def format_epoch(metrics: Mapping[str, float], epochs: int) -> str:
             f"AverageEpRet {metrics['train/ep_ret']:8.3f}  "
             f"AverageEpCost {metrics['train/ep_cost']:7.2f}  "
             f"CostRate {metrics['train/cost_rate']:.4f}  "
-            f"λ {metrics['lagrange/lambda']:.4f}  KL {metrics['policy/kl']:.5f}  "
+            f"λ {metrics['lagrange/lambda']:.4f}  {_step_summary(metrics)}  "
             f"steps/s {metrics['perf/sps']:6.0f}  TotalEnvSteps {int(metrics['time/env_steps'])}")
+
+
+def _step_summary(metrics: Mapping[str, float]) -> str:
+    """The policy step's KL, or an off-policy window's gradient steps and policy lag."""
+    if "offpolicy/updates" in metrics:
+        return (f"GradSteps {int(metrics['offpolicy/updates'])}  "
+                f"Lag {int(metrics['offpolicy/policy_lag'])}")
+    return f"KL {metrics['policy/kl']:.5f}"
