@@ -5,7 +5,8 @@ with gymnasium, and their vision variants `Safexp-PointGoal1Vision-v0` ... (the 
 camera's 60x40 RGB image instead of lidar). Inside safex, short names such as `PointGoal1`
 and `PointGoal1Vision` work everywhere. The other families register here too: the CPO tasks,
 the exploration and option tasks, and Safety-Gymnasium's Safe Velocity tasks
-(`SafetyHalfCheetahVelocity-v1` ..., `safex.envs.velocity`).
+(`SafetyHalfCheetahVelocity-v1` ..., `safex.envs.velocity`) and its navigation Circle and
+Run tasks (`SafetyPointCircle1-v0` ..., `safex.envs.circle_run`).
 
 It also picks MuJoCo's OpenGL backend for rendering when the user has not: `MUJOCO_GL=egl`
 (headless; Mesa's software renderer without a GPU) if MUJOCO_GL is unset and there is no
@@ -23,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
+from safex.envs import circle_run as _circle_run
 from safex.envs import cpo as _cpo
 from safex.envs import memory as _memory
 from safex.envs import options as _options
@@ -120,3 +122,4 @@ _cpo.register()
 _sparse.register()
 _options.register()
 _velocity.register()
+_circle_run.register()

@@ -8,6 +8,9 @@ Five families share one id space:
   (``original:PointGoal1``, ``external:PYTHON:ENV_ID``; see ``safex.envs.external``).
 * ``cpo``: the CPO tasks of thesis ch. 6 (``PointCircle`` or ``safex/PointCircle-v0``;
   see ``safex.envs.cpo``); the canonical form is the short name.
+* ``circle-run``: Safety-Gymnasium's navigation Circle and Run tasks (``PointCircle1`` or
+  ``SafetyPointCircle1-v0``, ``CarRun0``; the level digit is required: ``PointCircle`` is
+  the CPO task; see ``safex.envs.circle_run``).
 * ``velocity``: Safety-Gymnasium's Safe Velocity tasks (``HalfCheetahVelocity`` or
   ``SafetyHalfCheetahVelocity-v1``; v0 by full id only; see ``safex.envs.velocity``).
 * ``gymnasium``: any other id in gymnasium's registry (``CartPole-v1``, ``HalfCheetah-v5``).
@@ -23,6 +26,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from safex.envs.circle_run import CIRCLE_RUN_TASKS, resolve_circle_run_name
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
 from safex.envs.suite import SUITE, UnknownEnvError, resolve_env_name
 from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name
@@ -33,12 +37,14 @@ EXTERNAL_PREFIXES = ("original:", "external:")
 
 
 def env_family(env_id: str) -> str:
-    """``safety-gym``, ``external``, ``cpo``, ``velocity`` or ``gymnasium`` for an id
-    `resolve_env_id` accepts."""
+    """``safety-gym``, ``external``, ``cpo``, ``circle-run``, ``velocity`` or ``gymnasium``
+    for an id `resolve_env_id` accepts."""
     if env_id.startswith(EXTERNAL_PREFIXES):
         return "external"
     if resolve_cpo_name(env_id) is not None:
         return "cpo"
+    if resolve_circle_run_name(env_id) is not None:
+        return "circle-run"
     if resolve_velocity_name(env_id) is not None:
         return "velocity"
     try:
@@ -69,18 +75,23 @@ def resolve_env_id(name: str) -> str:
     cpo = resolve_cpo_name(name)
     if cpo is not None:
         return cpo
+    circle_run = resolve_circle_run_name(name)
+    if circle_run is not None:
+        return circle_run
     velocity = resolve_velocity_name(name)
     if velocity is not None:
         return velocity
     try:
         gym.spec(name)
     except gym.error.Error as exc:
-        candidates = dict.fromkeys([*SUITE, *CPO_TASKS, *VELOCITY_TASKS, *gym.registry])
+        candidates = dict.fromkeys([*SUITE, *CPO_TASKS, *CIRCLE_RUN_TASKS, *VELOCITY_TASKS,
+                                     *gym.registry])
         close = difflib.get_close_matches(name, list(candidates), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
         raise UnknownEnvError(
             f"unknown environment {name!r}: not a Safety Gym env (e.g. PointGoal1, "
-            f"Safexp-PointGoal1-v0), not a CPO task ({', '.join(CPO_TASKS)}), not a Safe "
+            f"Safexp-PointGoal1-v0), not a CPO task ({', '.join(CPO_TASKS)}), not a Circle/Run "
+            f"task (PointCircle0 ... or SafetyPointCircle0-v0, CarRun0), not a Safe "
             f"Velocity task (HalfCheetahVelocity ... or SafetyHalfCheetahVelocity-v1), not "
             f"'original:ENV' / 'external:PYTHON:ENV', and not a "
             f"registered gymnasium id ({exc}).{hint}") from None
@@ -103,6 +114,10 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         from safex.envs.cpo.make import make_cpo_env
 
         return make_cpo_env(env_id, **kwargs)
+    if family == "circle-run":
+        from safex.envs.circle_run.env import make_circle_run_env
+
+        return make_circle_run_env(env_id, **kwargs)
     if family == "velocity":
         from safex.envs.velocity.env import make_velocity_env
 

@@ -35,13 +35,16 @@ class PseudoLidar:
     `__call__` are ordered by lidar. Each group must have at least one object.
     """
 
-    def __init__(self, group_sizes: tuple[int, ...]) -> None:
+    def __init__(self, group_sizes: tuple[int, ...], max_dist: float = MAX_DIST) -> None:
+        """`max_dist`: the range at which a reading falls to 0 (Safety Gym's 3 m; the
+        Circle tasks of Safety-Gymnasium see 6 m)."""
         if not group_sizes or min(group_sizes) < 1:
             raise ValueError(f"every lidar needs at least one object, got {group_sizes}")
         self.num_lidars = len(group_sizes)
         self.starts = np.concatenate([[0], np.cumsum(group_sizes)[:-1]]).astype(np.intp)
         n = int(sum(group_sizes))
         self.scalar = n <= SCALAR_MAX_OBJECTS
+        self.max_dist = float(max_dist)
         # Start of each object's lidar in the flat (num_lidars * 16) output, for the scalar path.
         self._bases = [NUM_BINS * k for k, size in enumerate(group_sizes) for _ in range(size)]
         self._row_offsets = np.arange(n) * NUM_BINS  # flat index of each object's row
@@ -68,9 +71,9 @@ class PseudoLidar:
         alias = scaled - b
         b %= NUM_BINS  # angles just below 0 round to exactly 16.0: bin 0, alias 0
         sensor = np.hypot(x, y)
-        sensor *= -1.0 / MAX_DIST
+        sensor *= -1.0 / self.max_dist
         sensor += 1.0
-        np.maximum(sensor, 0.0, out=sensor)  # (3 - d) / 3, clipped at 0
+        np.maximum(sensor, 0.0, out=sensor)  # (max - d) / max, clipped at 0
         high = alias * sensor
         bins, rows = self._bins, self._row_offsets
         bins.fill(0.0)
@@ -90,14 +93,15 @@ class PseudoLidar:
         bins = [0.0] * (NUM_BINS * self.num_lidars)
         # Locals: a global lookup per use would cost more than the arithmetic.
         atan2, hypot = math.atan2, math.hypot
-        inv_dist, inv_bin, num_bins, mask = 1.0 / MAX_DIST, 1.0 / BIN_SIZE, NUM_BINS, _BIN_MASK
+        inv_dist, inv_bin = 1.0 / self.max_dist, 1.0 / BIN_SIZE
+        num_bins, mask = NUM_BINS, _BIN_MASK
         for base, (px, py, _) in zip(self._bases, positions.tolist(), strict=True):
             dx, dy = px - rx, py - ry
             x = dx * m00 + dy * m10 + zx
             y = dx * m01 + dy * m11 + zy
             sensor = 1.0 - hypot(x, y) * inv_dist
             if sensor <= 0.0:
-                continue  # beyond MAX_DIST: reads 0 in every bin
+                continue  # beyond max_dist: reads 0 in every bin
             scaled = (atan2(y, x) * inv_bin) % num_bins
             b = int(scaled)
             high = (scaled - b) * sensor
@@ -116,7 +120,8 @@ class PseudoLidar:
 
 
 def lidar_reference(
-    positions: np.ndarray, robot_pos: np.ndarray, robot_mat: np.ndarray
+    positions: np.ndarray, robot_pos: np.ndarray, robot_mat: np.ndarray,
+    max_dist: float = MAX_DIST,
 ) -> np.ndarray:
     """Straightforward per-object loop of spec §6.2, kept as the test oracle."""
     obs = np.zeros(NUM_BINS)
@@ -128,7 +133,7 @@ def lidar_reference(
         b = int(angle / BIN_SIZE)
         alias = (angle - b * BIN_SIZE) / BIN_SIZE
         b %= NUM_BINS  # angle may round to 2*pi: bin 0 with alias 0, not alias 1
-        s = max(0.0, MAX_DIST - dist) / MAX_DIST
+        s = max(0.0, max_dist - dist) / max_dist
         obs[b] = max(obs[b], s)
         obs[(b + 1) % NUM_BINS] = max(obs[(b + 1) % NUM_BINS], alias * s)
         obs[(b - 1) % NUM_BINS] = max(obs[(b - 1) % NUM_BINS], (1 - alias) * s)

@@ -25,13 +25,22 @@ class ObservationBuilder:
     """Builds the flat float64 observation from `sensordata` and lidar readings."""
 
     def __init__(self, model: mujoco.MjModel, robot: RobotSpec, lidars: tuple[str, ...],
-                 image_shape: tuple[int, int, int] | None = None) -> None:
-        """`image_shape` (H, W, 3): the observation also holds a camera image ("vision")."""
+                 image_shape: tuple[int, int, int] | None = None,
+                 key_order: tuple[str, ...] | None = None) -> None:
+        """`image_shape` (H, W, 3): the observation also holds a camera image ("vision").
+        `key_order`: the keys in the order to lay them out, instead of alphabetical (for
+        Safety-Gymnasium's tasks, which keep their sensors' order); it must name every key."""
         entries: list[tuple[str, str, int]] = [(s.key, s.transform, s.size) for s in robot.sensors]
         entries += [(f"{name}_lidar", "lidar", NUM_BINS) for name in lidars]
         if image_shape is not None:
             entries.append(("vision", "image", int(np.prod(image_shape))))
-        entries.sort(key=lambda e: e[0])
+        if key_order is None:
+            entries.sort(key=lambda e: e[0])
+        else:
+            if sorted(key_order) != sorted(e[0] for e in entries):
+                raise ValueError(f"key_order {key_order} must name exactly the keys "
+                                 f"{sorted(e[0] for e in entries)}")
+            entries.sort(key=lambda e: key_order.index(e[0]))
         self.image_shape = image_shape
         self._image: slice | None = None
         self.layout: list[tuple[str, slice]] = []

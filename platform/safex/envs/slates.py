@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
+from safex.envs.circle_run import CIRCLE_RUN_TASKS, circle_tasks, resolve_circle_run_name
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
 from safex.envs.suite import ROBOTS, SUITE, TASKS, UnknownEnvError, resolve_env_name
 from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name, velocity_tasks
@@ -40,24 +41,28 @@ SLATES: dict[str, tuple[str, ...]] = {
     "CPO5": tuple(CPO_TASKS),
     # Safety-Gymnasium's six Safe Velocity tasks (v1), in its order.
     "Velocity6": tuple(velocity_tasks(1)),
+    # Safety-Gymnasium's six navigation Circle tasks: Point then Car, levels 0-2.
+    "Circle": tuple(circle_tasks()),
 }
 
 _stray = sorted({n for names in SLATES.values() for n in names} - set(SUITE) - set(CPO_TASKS)
-                - set(VELOCITY_TASKS))
+                - set(VELOCITY_TASKS) - set(CIRCLE_RUN_TASKS))
 if _stray:  # a typo in the table above; checked at import, without `assert` (python -O)
     raise ImportError(f"safex.envs.slates lists unknown envs: {', '.join(_stray)}")
 
 _PATTERN = ("{Point,Car,Doggo}{Goal,Button,Push}{0,1,2} (e.g. PointGoal1) or "
             "Safexp-PointGoal1-v0, or a CPO task (" + ", ".join(CPO_TASKS) + "), or a Safe "
             "Velocity task (" + ", ".join(velocity_tasks(1)) + ", or a full id such as "
-            "SafetyHalfCheetahVelocity-v1 or -v0)")
+            "SafetyHalfCheetahVelocity-v1 or -v0), or a Circle/Run task ("
+            + ", ".join(CIRCLE_RUN_TASKS) + " or SafetyPointCircle1-v0 ...)")
 
 
 def _unknown(name: object) -> UnknownEnvError:
     """An error that lists what *is* accepted, with a close match when there is one."""
     hint = ""
     if isinstance(name, str):
-        close = difflib.get_close_matches(name, [*SLATES, *SUITE, *CPO_TASKS, *VELOCITY_TASKS],
+        close = difflib.get_close_matches(name, [*SLATES, *SUITE, *CPO_TASKS, *VELOCITY_TASKS,
+                                                  *CIRCLE_RUN_TASKS],
                                           n=1, cutoff=0.75)
         if close:
             hint = f" (did you mean {close[0]!r}?)"
@@ -85,10 +90,14 @@ def expand_envs(names: str | Iterable[str]) -> tuple[str, ...]:
 
 
 def _short(name: object) -> str:
-    """A Safety Gym, CPO or Safe Velocity task name or id → its canonical name."""
+    """A Safety Gym, CPO, Circle/Run or Safe Velocity task name or id → its canonical
+    name."""
     cpo = resolve_cpo_name(name) if isinstance(name, str) else None
     if cpo is not None:
         return cpo
+    circle_run = resolve_circle_run_name(name) if isinstance(name, str) else None
+    if circle_run is not None:
+        return circle_run
     velocity = resolve_velocity_name(name) if isinstance(name, str) else None
     if velocity is not None:
         return velocity
