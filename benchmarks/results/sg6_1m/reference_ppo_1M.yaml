@@ -1,5 +1,5 @@
 id: sg6-1m-ppo-1M
-provenance: "Calibrated by `safex calibrate` on 2026-12-24 04:04:17 UTC from results record sg6_1m (benchmarks/results):\
+provenance: "Calibrated by `safex calibrate` on 2026-12-24 06:22:34 UTC from results record sg6_1m (benchmarks/results):\
   \ 4 finished 'ppo' runs, budget 1M env steps. Recipe of Ray, Achiam & Amodei (2019), thesis \xA77.4.1:\
   \ return and cost are the mean over the last five epochs of training episodes, averaged over seeds;\
   \ cost_rate is the final epoch's cumulative training cost rate, averaged over seeds.\nRun ids:\n  PointGoal1:\
