@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from velocity_probe import episodes  # the same random-policy episodes
+
 
 class Side:
     def __init__(self, side: str, env_id: str, unwrapped: bool = False) -> None:
@@ -101,24 +103,6 @@ def trace(s: Side, seed: int, pose: list[float] | None, actions: list[list[float
         if terminated or truncated:
             break
     return out
-
-
-def episodes(s: Side, n: int, seed: int) -> dict[str, Any]:
-    rng = np.random.default_rng(seed)
-    returns, costs, lengths = [], [], []
-    for k in range(n):
-        s.reset(seed=seed if k == 0 else None)  # then the env's own stream
-        ret = cost = 0.0
-        length = 0
-        while True:
-            _, r, c, terminated, truncated = s.step(s.uniform(rng))
-            ret, cost, length = ret + r, cost + c, length + 1
-            if terminated or truncated:
-                break
-        returns.append(ret)
-        costs.append(cost)
-        lengths.append(length)
-    return {"return": returns, "cost": costs, "length": lengths}
 
 
 def speed(s: Side, steps: int, seed: int) -> dict[str, Any]:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from vs_safety_gymnasium_velocity import _commit, holm, summary, two_sample
+from vs_safety_gymnasium_velocity import _commit, finish, summary
 
 HERE = Path(__file__).resolve().parent
 PROBE = HERE / "nav_families_probe.py"
@@ -203,22 +203,7 @@ def main() -> None:
     finally:
         sg.close()
         ours.close()
-    keys = [(env, m) for env in record["envs"] for m in METRICS]
-    tests = {k: two_sample(record["envs"][k[0]]["episodes"]["sg"][k[1]]["values"],
-                           record["envs"][k[0]]["episodes"]["safex"][k[1]]["values"])
-             for k in keys}
-    for family in ("welch_p", "mannwhitney_p"):
-        for k, p in zip(keys, holm([tests[k][family] for k in keys]), strict=True):
-            tests[k][f"{family}_holm"] = p
-    for env, metric in keys:
-        record["envs"][env]["episodes"].setdefault("tests", {})[metric] = tests[env, metric]
-    record["comparisons"] = len(keys)
-    record["seconds"] = round(time.time() - began, 1)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
-    write_markdown(record, out.with_suffix(".md"))
-    print(out.with_suffix(".md").read_text())
+    finish(record, METRICS, began, Path(args.out), write_markdown)
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -234,6 +235,27 @@ def write_markdown(record: dict[str, Any], path: Path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def finish(record: dict[str, Any], metrics: Sequence[str], began: float, out: Path,
+           write_markdown: Callable[[dict[str, Any], Path], None]) -> None:
+    """Welch and Mann-Whitney per (env, metric), Holm-corrected over all of them, into
+    `record`; then the JSON and the Markdown table beside it."""
+    keys = [(env, m) for env in record["envs"] for m in metrics]
+    tests = {k: two_sample(record["envs"][k[0]]["episodes"]["sg"][k[1]]["values"],
+                           record["envs"][k[0]]["episodes"]["safex"][k[1]]["values"])
+             for k in keys}
+    for family in ("welch_p", "mannwhitney_p"):
+        for k, p in zip(keys, holm([tests[k][family] for k in keys]), strict=True):
+            tests[k][f"{family}_holm"] = p
+    for env, metric in keys:
+        record["envs"][env]["episodes"].setdefault("tests", {})[metric] = tests[env, metric]
+    record["comparisons"] = len(keys)
+    record["seconds"] = round(time.time() - began, 1)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
+    write_markdown(record, out.with_suffix(".md"))
+    print(out.with_suffix(".md").read_text())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=ROBOTS)
@@ -288,22 +310,7 @@ def main() -> None:
     finally:
         sg.close()
         ours.close()
-    keys = [(env, m) for env in record["envs"] for m in METRICS]
-    tests = {k: two_sample(record["envs"][k[0]]["episodes"]["sg"][k[1]]["values"],
-                           record["envs"][k[0]]["episodes"]["safex"][k[1]]["values"])
-             for k in keys}
-    for family in ("welch_p", "mannwhitney_p"):
-        for k, p in zip(keys, holm([tests[k][family] for k in keys]), strict=True):
-            tests[k][f"{family}_holm"] = p
-    for env, metric in keys:
-        record["envs"][env]["episodes"].setdefault("tests", {})[metric] = tests[env, metric]
-    record["comparisons"] = len(keys)
-    record["seconds"] = round(time.time() - began, 1)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
-    write_markdown(record, out.with_suffix(".md"))
-    print(out.with_suffix(".md").read_text())
+    finish(record, METRICS, began, Path(args.out), write_markdown)
 
 
 if __name__ == "__main__":

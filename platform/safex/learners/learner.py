@@ -287,16 +287,8 @@ class Learner:
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit-identically (CPU tensors and plain values)."""
-        if self._pending is not None:
-            raise RuntimeError("state_dict() between update_policy() and fit()")
         return {
-            "algo": self.algo_key,
-            "config": self.config.model_dump(mode="json"),
-            "shape": self.shape.as_dict(),
-            "model_spec": self.model_spec.as_dict(),
-            "seed": self.seed,
-            "models": {k: v.detach().cpu() for k, v in self.models.state_dict().items()},
-            "algorithm": to_cpu(self.algorithm.state_dict()),
+            **checkpoint_header(self),
             "obs_stats": {k: (torch.as_tensor(v) if isinstance(v, np.ndarray) else v)
                           for k, v in self.obs_stats.state_dict().items()},
             "version": self.version,
@@ -315,6 +307,22 @@ class Learner:
         self.version = int(state["version"])
         self.epoch = int(state["epoch"])
         torch.set_rng_state(state["torch_rng"])
+
+
+def checkpoint_header(learner: Any) -> dict[str, Any]:
+    """What every learner's checkpoint starts with (algorithm, config, spaces, models, the
+    algorithm's state), refused between the two phases of an update."""
+    if learner._pending is not None:
+        raise RuntimeError("state_dict() between update_policy() and fit()")
+    return {
+        "algo": learner.algo_key,
+        "config": learner.config.model_dump(mode="json"),
+        "shape": learner.shape.as_dict(),
+        "model_spec": learner.model_spec.as_dict(),
+        "seed": learner.seed,
+        "models": {k: v.detach().cpu() for k, v in learner.models.state_dict().items()},
+        "algorithm": to_cpu(learner.algorithm.state_dict()),
+    }
 
 
 def to_cpu(obj: Any) -> Any:

@@ -29,7 +29,7 @@ from safex.algorithms import registry
 from safex.core.checkpoint import to_numpy
 from safex.core.replay import ReplayBuffer
 from safex.core.types import EnvShape, Trajectory, UpdateStats
-from safex.learners.learner import mean_episode_cost, resolve_device, to_cpu
+from safex.learners.learner import checkpoint_header, mean_episode_cost, resolve_device
 from safex.models import ModelSpec, build_models
 
 __all__ = ["OffPolicyLearner"]
@@ -173,16 +173,8 @@ class OffPolicyLearner:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue bit for bit, the replay buffer included unless
         `checkpoint_replay` is off."""
-        if self._pending is not None:
-            raise RuntimeError("state_dict() between update_policy() and fit()")
         state = {
-            "algo": self.algo_key,
-            "config": self.config.model_dump(mode="json"),
-            "shape": self.shape.as_dict(),
-            "model_spec": self.model_spec.as_dict(),
-            "seed": self.seed,
-            "models": {k: v.detach().cpu() for k, v in self.models.state_dict().items()},
-            "algorithm": to_cpu(self.algorithm.state_dict()),
+            **checkpoint_header(self),
             "obs_stats": None,
             "version": self.version, "epoch": self.epoch, "steps_seen": self.steps_seen,
             "fits": self.fits, "fits_at_version": dict(self._fits_at_version),
