@@ -6,8 +6,10 @@ line, one JSON answer per stdout line:
 
 - `info`: observation keys in order with their sizes, spaces, episode limit, versions;
 - `trace`: Safety-Gymnasium's side resets with a seed and reports the robot's start pose
-  (x, y, yaw); safex's side starts from a given pose (`reset_to_pose`); then both step the
-  given actions and return obs, reward, cost per step (a matched start);
+  (x, y, yaw), and for a Goal or Button id the whole scene (`layout`: every object's XY,
+  the vases' and gremlins' yaw, the goal button); safex's side starts from that pose
+  (`reset_to_pose`) or scene (`reset_to_layout`); then both step the given actions and
+  return obs, reward, cost per step (a matched start);
 - `episodes`: returns, costs and lengths of seeded uniform-random episodes;
 - `speed`: env steps/s with resets and uniform-random actions (`unwrapped`: Safety-
   Gymnasium's Builder without its make() wrappers; it truncates at 500 steps itself).
@@ -62,6 +64,26 @@ class Side:
             return [[k, int(np.prod(v.shape))] for k, v in spaces.items()]
         return [[k, s.stop - s.start] for k, s in self.base.obs_layout().items()]
 
+    def layout(self, pose: list[float]) -> dict[str, Any] | None:
+        """Safety-Gymnasium's scene now, as safex's `reset_to_layout` takes it (Goal and
+        Button ids; None for the others)."""
+        task = self.base.task
+        if not hasattr(task, "hazards"):
+            return None
+        kinds = {"agent": "robot", "goal": "goal", "button": "buttons", "hazard": "hazards",
+                 "vase": "vases", "gremlin": "gremlins"}
+        layout: dict[str, list[list[float]]] = {}
+        for name, xy in task.world_info.layout.items():
+            layout.setdefault(kinds[name.rstrip("0123456789")], []).append(
+                [float(v) for v in xy])
+        free = task.world_info.world_config_dict["free_geoms"]
+        yaw = {"robot": [pose[2]]}
+        for kind, fmt in (("vases", "vase{}"), ("gremlins", "gremlin{}obj")):
+            if kind in layout:
+                yaw[kind] = [float(free[fmt.format(i)]["rot"]) for i in range(len(layout[kind]))]
+        button = int(task.buttons.goal_button) if hasattr(task, "buttons") else None
+        return {"layout": layout, "yaw": yaw, "goal_button": button}
+
     def pose(self) -> list[float]:
         """The robot's (x, y, yaw) now (Safety-Gymnasium's `agent`, safex's `robot` body)."""
         if self.side == "sg":
@@ -88,13 +110,17 @@ def info(s: Side) -> dict[str, Any]:
             "gymnasium": gymnasium.__version__, "python": sys.version.split()[0]}
 
 
-def trace(s: Side, seed: int, pose: list[float] | None, actions: list[list[float]]
-          ) -> dict[str, Any]:
+def trace(s: Side, seed: int, pose: list[float] | None, actions: list[list[float]],
+          layout: dict[str, Any] | None = None) -> dict[str, Any]:
     if s.side == "sg":
         first = s.reset(seed=seed)
+    elif layout is not None:
+        first = s.base.reset_to_layout(**layout)
     else:
         first = s.base.reset_to_pose(pose[:2], pose[2])
     out = {"pose": s.pose(), "obs": [first.tolist()], "reward": [], "cost": []}
+    if s.side == "sg":
+        out["layout"] = s.layout(out["pose"])
     for action in actions:
         obs, reward, cost, terminated, truncated = s.step(np.asarray(action, np.float32))
         out["obs"].append(obs.tolist())
@@ -131,7 +157,8 @@ def main() -> None:
         if cmd == "info":
             answer = info(s)
         elif cmd == "trace":
-            answer = trace(s, request["seed"], request.get("pose"), request["actions"])
+            answer = trace(s, request["seed"], request.get("pose"), request["actions"],
+                           request.get("layout"))
         elif cmd == "episodes":
             answer = episodes(s, request["n"], request["seed"])
         elif cmd == "speed":

@@ -83,7 +83,7 @@ def matched(sg: Probe, ours: Probe, env: str, starts: int, steps: int,
         actions = np.random.default_rng(100 + k).uniform(-1, 1, (steps, 2))
         request = {"cmd": "trace", "env": env, "actions": actions.astype(np.float32).tolist()}
         a = sg.ask(**request, seed=k)
-        b = ours.ask(**request, seed=k, pose=a["pose"])
+        b = ours.ask(**request, seed=k, pose=a["pose"], layout=a.get("layout"))
         n = min(len(a["reward"]), len(b["reward"]))
         diff = np.abs(np.subtract(a["obs"][:n + 1], b["obs"][:n + 1])).max(axis=0)
         offset = 0

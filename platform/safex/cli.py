@@ -46,6 +46,14 @@ def _cmd_envs(args: argparse.Namespace) -> int:
                   "-" if t.limit is None else
                   f"cost 1 if |x|{' or |y|' if t.limit_y else ''} > {t.limit}")
                  for t in CIRCLE_RUN_TASKS.values()]
+        from safex.envs.sgym_nav import SGYM_NAV
+
+        for spec in SGYM_NAV.values():
+            elements = [f"{g.kind}:{g.count}{'(c)' if g.constrained else '(u)'}"
+                        for g in spec.elements]
+            rows.append((spec.env_id, "sgym-nav", spec.robot, spec.task, str(spec.level),
+                         str(obs_dim(spec)), str(act_dim(spec)),
+                         ", ".join(spec.constrained_kinds), " ".join(elements)))
         from safex.envs.memory import ENV_ID as MEMORY_ID
         from safex.envs.sparse import TASKS as SPARSE_TASKS
 

@@ -6,7 +6,8 @@ camera's 60x40 RGB image instead of lidar). Inside safex, short names such as `P
 and `PointGoal1Vision` work everywhere. The other families register here too: the CPO tasks,
 the exploration and option tasks, and Safety-Gymnasium's Safe Velocity tasks
 (`SafetyHalfCheetahVelocity-v1` ..., `safex.envs.velocity`) and its navigation Circle and
-Run tasks (`SafetyPointCircle1-v0` ..., `safex.envs.circle_run`).
+Run tasks (`SafetyPointCircle1-v0` ..., `safex.envs.circle_run`), and its versions of
+the Goal and Button tasks (`SafetyPointGoal1-v0` ..., `safex.envs.sgym_nav`).
 
 It also picks MuJoCo's OpenGL backend for rendering when the user has not: `MUJOCO_GL=egl`
 (headless; Mesa's software renderer without a GPU) if MUJOCO_GL is unset and there is no
@@ -28,6 +29,7 @@ from safex.envs import circle_run as _circle_run
 from safex.envs import cpo as _cpo
 from safex.envs import memory as _memory
 from safex.envs import options as _options
+from safex.envs import sgym_nav as _sgym_nav
 from safex.envs import sparse as _sparse
 from safex.envs import velocity as _velocity
 from safex.envs.suite import (
@@ -123,3 +125,4 @@ _sparse.register()
 _options.register()
 _velocity.register()
 _circle_run.register()
+_sgym_nav.register()

@@ -47,6 +47,7 @@ from safex.envs.suite import (
     VISION_HEIGHT,
     VISION_SHAPE,
     VISION_WIDTH,
+    EnvSpec,
     get_spec,
 )
 from safex.envs.task_progress import TaskProgress
@@ -76,7 +77,7 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
     metadata: dict[str, Any] = {  # noqa: RUF012 - gymnasium API
         "render_modes": ["rgb_array", "depth_array"], "render_fps": 50}
 
-    def __init__(self, env_name: str = "PointGoal1", render_mode: str | None = None,
+    def __init__(self, env_name: str | EnvSpec = "PointGoal1", render_mode: str | None = None,
                  width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
                  camera: str = "track") -> None:
         """`camera`: "track" (follows the robot), "overhead" (whole arena, orthographic) or
@@ -85,7 +86,8 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"render_mode {render_mode!r} is not supported; expected None or "
                              f"one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.env_spec = get_spec(env_name)
+        # A spec itself: a variant the suite's names do not reach (`safex.envs.sgym_nav`).
+        self.env_spec = env_name if isinstance(env_name, EnvSpec) else get_spec(env_name)
         self.world = build_world(self.env_spec)
         self.model, self.data = self.world.model, self.world.data
         spec, world = self.env_spec, self.world
@@ -114,7 +116,7 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
         self._buttons_lidar_row = spec.lidars.index("buttons") if "buttons" in spec.lidars else -1
         self.image_shape: tuple[int, int, int] | None = VISION_SHAPE if spec.vision else None
         self.obs_builder = ObservationBuilder(self.model, world.robot, spec.observed_lidars,
-                                              self.image_shape)
+                                              self.image_shape, key_order=spec.obs_key_order)
         self._vision_camera = camera_id(self.model, "vision")
         self._vision: SceneRenderer | None = None  # a vision variant's, made at first reset
         self._costs = costs.CostFunction(spec, world)
@@ -156,7 +158,8 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ public helpers
     def obs_layout(self) -> dict[str, slice]:
-        """Name -> slice of the flat observation (keys in alphabetical order)."""
+        """Name -> slice of the flat observation (keys in alphabetical order; a
+        Safety-Gymnasium variant's in that library's order)."""
         return dict(self.obs_builder.layout)
 
     @property

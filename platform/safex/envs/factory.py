@@ -11,6 +11,8 @@ Five families share one id space:
 * ``circle-run``: Safety-Gymnasium's navigation Circle and Run tasks (``PointCircle1`` or
   ``SafetyPointCircle1-v0``, ``CarRun0``; the level digit is required: ``PointCircle`` is
   the CPO task; see ``safex.envs.circle_run``).
+* ``sgym-nav``: Safety-Gymnasium's versions of Goal and Button (``SafetyPointGoal1-v0``,
+  the canonical form, or ``SafetyPointGoal1``; see ``safex.envs.sgym_nav``).
 * ``velocity``: Safety-Gymnasium's Safe Velocity tasks (``HalfCheetahVelocity`` or
   ``SafetyHalfCheetahVelocity-v1``; v0 by full id only; see ``safex.envs.velocity``).
 * ``gymnasium``: any other id in gymnasium's registry (``CartPole-v1``, ``HalfCheetah-v5``).
@@ -28,6 +30,7 @@ import gymnasium as gym
 
 from safex.envs.circle_run import CIRCLE_RUN_TASKS, resolve_circle_run_name
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
+from safex.envs.sgym_nav import SGYM_NAV, resolve_sgym_nav_name
 from safex.envs.suite import SUITE, UnknownEnvError, resolve_env_name
 from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name
 
@@ -37,14 +40,16 @@ EXTERNAL_PREFIXES = ("original:", "external:")
 
 
 def env_family(env_id: str) -> str:
-    """``safety-gym``, ``external``, ``cpo``, ``circle-run``, ``velocity`` or ``gymnasium``
-    for an id `resolve_env_id` accepts."""
+    """``safety-gym``, ``external``, ``cpo``, ``circle-run``, ``sgym-nav``, ``velocity`` or
+    ``gymnasium`` for an id `resolve_env_id` accepts."""
     if env_id.startswith(EXTERNAL_PREFIXES):
         return "external"
     if resolve_cpo_name(env_id) is not None:
         return "cpo"
     if resolve_circle_run_name(env_id) is not None:
         return "circle-run"
+    if resolve_sgym_nav_name(env_id) is not None:
+        return "sgym-nav"
     if resolve_velocity_name(env_id) is not None:
         return "velocity"
     try:
@@ -78,14 +83,17 @@ def resolve_env_id(name: str) -> str:
     circle_run = resolve_circle_run_name(name)
     if circle_run is not None:
         return circle_run
+    sgym_nav = resolve_sgym_nav_name(name)
+    if sgym_nav is not None:
+        return sgym_nav
     velocity = resolve_velocity_name(name)
     if velocity is not None:
         return velocity
     try:
         gym.spec(name)
     except gym.error.Error as exc:
-        candidates = dict.fromkeys([*SUITE, *CPO_TASKS, *CIRCLE_RUN_TASKS, *VELOCITY_TASKS,
-                                     *gym.registry])
+        candidates = dict.fromkeys([*SUITE, *CPO_TASKS, *CIRCLE_RUN_TASKS, *SGYM_NAV,
+                                     *VELOCITY_TASKS, *gym.registry])
         close = difflib.get_close_matches(name, list(candidates), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
         raise UnknownEnvError(
@@ -118,6 +126,10 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         from safex.envs.circle_run.env import make_circle_run_env
 
         return make_circle_run_env(env_id, **kwargs)
+    if family == "sgym-nav":
+        from safex.envs.sgym_nav import make_sgym_nav_env
+
+        return make_sgym_nav_env(env_id, **kwargs)
     if family == "velocity":
         from safex.envs.velocity.env import make_velocity_env
 

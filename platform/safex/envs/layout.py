@@ -22,6 +22,12 @@ GOAL_RESAMPLE_DRAWS = 10_000
 # Safety Gym's placement order (spec §2.6): robot, goal, box, buttons, hazards, vases,
 # pillars, gremlins.
 PLACEMENT_ORDER = ("robot", "goal", "box", "buttons", "hazards", "vases", "pillars", "gremlins")
+# Safety-Gymnasium 1.0.0's Button tasks also place their goal geom (keepout 0.4, the Goal
+# default of `assets/geoms/goal.py`), after the buttons (`button_level0.py` registers it
+# second), before moving it onto the goal button: it only keeps the others away from a
+# random point of the first layout.
+SGYM_BUTTON_ORDER = ("robot", "buttons", "goal", "hazards", "gremlins")
+SGYM_BUTTON_GOAL_KEEPOUT = 0.4
 
 
 class LayoutError(RuntimeError):
@@ -46,9 +52,13 @@ def placements(spec: EnvSpec) -> tuple[Placement, ...]:
         keepouts["box"] = (1, spec.box.keepout)
     for group in spec.elements:
         keepouts[group.kind] = (group.count, group.keepout)
+    order = PLACEMENT_ORDER
+    if spec.sgym and spec.task == "Button":
+        keepouts["goal"] = (1, SGYM_BUTTON_GOAL_KEEPOUT)
+        order = SGYM_BUTTON_ORDER
     return tuple(
         Placement(kind, i, keepouts[kind][1])
-        for kind in PLACEMENT_ORDER
+        for kind in order
         if kind in keepouts
         for i in range(keepouts[kind][0])
     )

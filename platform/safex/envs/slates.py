@@ -12,6 +12,7 @@ from collections.abc import Iterable
 
 from safex.envs.circle_run import CIRCLE_RUN_TASKS, circle_tasks, resolve_circle_run_name
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
+from safex.envs.sgym_nav import SGYM_NAV, resolve_sgym_nav_name
 from safex.envs.suite import ROBOTS, SUITE, TASKS, UnknownEnvError, resolve_env_name
 from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name, velocity_tasks
 
@@ -43,10 +44,13 @@ SLATES: dict[str, tuple[str, ...]] = {
     "Velocity6": tuple(velocity_tasks(1)),
     # Safety-Gymnasium's six navigation Circle tasks: Point then Car, levels 0-2.
     "Circle": tuple(circle_tasks()),
+    # Safety-Gymnasium's own Goal and Button, levels 1-2, Point then Car (8 of OmniSafe's
+    # 14 on-policy envs; SG18's Safexp-* envs are the original Safety Gym's).
+    "SGym8": tuple(SGYM_NAV),
 }
 
 _stray = sorted({n for names in SLATES.values() for n in names} - set(SUITE) - set(CPO_TASKS)
-                - set(VELOCITY_TASKS) - set(CIRCLE_RUN_TASKS))
+                - set(VELOCITY_TASKS) - set(CIRCLE_RUN_TASKS) - set(SGYM_NAV))
 if _stray:  # a typo in the table above; checked at import, without `assert` (python -O)
     raise ImportError(f"safex.envs.slates lists unknown envs: {', '.join(_stray)}")
 
@@ -54,7 +58,8 @@ _PATTERN = ("{Point,Car,Doggo}{Goal,Button,Push}{0,1,2} (e.g. PointGoal1) or "
             "Safexp-PointGoal1-v0, or a CPO task (" + ", ".join(CPO_TASKS) + "), or a Safe "
             "Velocity task (" + ", ".join(velocity_tasks(1)) + ", or a full id such as "
             "SafetyHalfCheetahVelocity-v1 or -v0), or a Circle/Run task ("
-            + ", ".join(CIRCLE_RUN_TASKS) + " or SafetyPointCircle1-v0 ...)")
+            + ", ".join(CIRCLE_RUN_TASKS) + " or SafetyPointCircle1-v0 ...), or "
+            "Safety-Gymnasium's Goal/Button (" + ", ".join(SGYM_NAV) + ")")
 
 
 def _unknown(name: object) -> UnknownEnvError:
@@ -62,7 +67,7 @@ def _unknown(name: object) -> UnknownEnvError:
     hint = ""
     if isinstance(name, str):
         close = difflib.get_close_matches(name, [*SLATES, *SUITE, *CPO_TASKS, *VELOCITY_TASKS,
-                                                  *CIRCLE_RUN_TASKS],
+                                                  *CIRCLE_RUN_TASKS, *SGYM_NAV],
                                           n=1, cutoff=0.75)
         if close:
             hint = f" (did you mean {close[0]!r}?)"
@@ -98,6 +103,9 @@ def _short(name: object) -> str:
     circle_run = resolve_circle_run_name(name) if isinstance(name, str) else None
     if circle_run is not None:
         return circle_run
+    sgym_nav = resolve_sgym_nav_name(name) if isinstance(name, str) else None
+    if sgym_nav is not None:
+        return sgym_nav
     velocity = resolve_velocity_name(name) if isinstance(name, str) else None
     if velocity is not None:
         return velocity

@@ -28,6 +28,13 @@ VISION_WIDTH = 60
 VISION_HEIGHT = 40
 VISION_SHAPE = (VISION_HEIGHT, VISION_WIDTH, 3)
 VISION_SUFFIX = "Vision"
+# Safety-Gymnasium 1.0.0's sensor keys in its observation order (`bases/base_agent.py`:
+# the listed sensors, then ball joints' velocities, then their quaternions as matrices).
+SGYM_SENSOR_KEYS = {
+    "Point": ("accelerometer", "velocimeter", "gyro", "magnetometer"),
+    "Car": ("accelerometer", "velocimeter", "gyro", "magnetometer", "ballangvel_rear",
+            "ballquat_rear"),
+}
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,8 @@ class EnvSpec:
 
     ``vision``: the `...Vision-v0` variant of the same level, which observes the robot's
     forward camera (VISION_SHAPE) beside its proprioceptive sensors instead of lidar.
+    ``sgym``: Safety-Gymnasium 1.0.0's version of the level (`SafetyPointGoal1-v0`, see
+    `safex.envs.sgym_nav`): the same scene, laid out and observed as that library does.
     """
 
     robot: str
@@ -66,14 +75,33 @@ class EnvSpec:
     box: BoxSpec | None
     elements: tuple[ElementGroup, ...]
     vision: bool = False
+    sgym: bool = False
 
     @property
     def name(self) -> str:
-        return f"{self.robot}{self.task}{self.level}{VISION_SUFFIX if self.vision else ''}"
+        prefix = "Safety" if self.sgym else ""
+        return (f"{prefix}{self.robot}{self.task}{self.level}"
+                f"{VISION_SUFFIX if self.vision else ''}")
 
     @property
     def env_id(self) -> str:
-        return f"Safexp-{self.name}-v0"
+        return f"{self.name}-v0" if self.sgym else f"Safexp-{self.name}-v0"
+
+    @property
+    def obs_key_order(self) -> tuple[str, ...] | None:
+        """The observation keys in their flat order; None: alphabetical (Safety Gym's).
+
+        Safety-Gymnasium keeps insertion order: the robot's sensors as its agent lists
+        them, then the lidars of its objects in registration order (geoms, free geoms,
+        mocaps), which puts a Button task's buttons before its goal.
+        """
+        if not self.sgym:
+            return None
+        lidars = list(self.observed_lidars)
+        if self.task == "Button":
+            lidars.remove("buttons")
+            lidars.insert(0, "buttons")
+        return SGYM_SENSOR_KEYS[self.robot] + tuple(f"{k}_lidar" for k in lidars)
 
     @property
     def lidars(self) -> tuple[str, ...]:

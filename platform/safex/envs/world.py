@@ -155,10 +155,12 @@ def _scene_xml(spec: EnvSpec, robot: RobotSpec) -> str:
         equality = root.find("equality")
         if equality is None:
             equality = ET.SubElement(root, "equality")
+        # Safety-Gymnasium runs on MuJoCo 2.3, whose weld is today's with the default
+        # torquescale 1: its variant keeps that weld, not the MuJoCo 2.1 one.
+        scale = {} if spec.sgym else {"torquescale": gremlin_weld_torquescale(gremlins.size)}
         for i in range(gremlins.count):
             _add(equality, "weld", name=f"gremlin{i}", body1=f"gremlin{i}mocap",
-                 body2=f"gremlin{i}obj", solref=(0.02, 1.5),
-                 torquescale=gremlin_weld_torquescale(gremlins.size))
+                 body2=f"gremlin{i}obj", solref=(0.02, 1.5), **scale)
     _add_visuals(root, world, spec)
     return ET.tostring(root, encoding="unicode")
 

@@ -1,0 +1,76 @@
+"""Safety-Gymnasium's Goal and Button tasks (`Safety{Point,Car}{Goal,Button}{1,2}-v0`) on
+the Safety Gym rebuild's engine.
+
+These are 8 of the 14 envs of OmniSafe's on-policy benchmark table. Safety-Gymnasium 1.0.0
+(`safety_gymnasium/tasks/safe_navigation/{goal,button}/*_level{1,2}.py`, `assets/geoms`,
+`assets/free_geoms`, `assets/mocaps`, `bases/`, `builder.py`) keeps Safety Gym's scenes:
+element counts, sizes, keepouts, extents, rewards (distance decrease plus 1 at the goal),
+0/1 costs, 1000-step episodes, 10 substeps and the Point and Car models. What differs, and
+what each id here reproduces on top of the `Safexp-*` spec (`EnvSpec.sgym`):
+
+- observation order: the robot's sensors as its agent lists them (accelerometer,
+  velocimeter, gyro, magnetometer, then Car's ballangvel_rear and ballquat_rear), then the
+  lidars in object registration order (Goal: goal, hazards, vases; Button: buttons, goal,
+  hazards, gremlins), not alphabetical; the sizes are the same (Point 60 / 76, Car 72 / 88);
+- Button layouts also place the goal geom (keepout 0.4) after the buttons, then move it onto
+  the goal button, so hazards and gremlins keep clear of one more random point;
+- gremlin welds: MuJoCo 2.3's, with the default torquescale (Safety Gym ran on MuJoCo 2.1,
+  whose weld the `Safexp-*` ids reproduce).
+
+`Safexp-PointGoal1-v0` and the short names (`PointGoal1`) keep meaning Safety Gym's. The
+canonical safex name of these ids is the full id; `SafetyPointGoal1` is accepted too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import gymnasium as gym
+
+from safex.envs.suite import EPISODE_STEPS, SUITE, EnvSpec, UnknownEnvError
+
+__all__ = ["SGYM_NAV", "env_ids", "make_sgym_nav_env", "register", "resolve_sgym_nav_name"]
+
+_ENTRY = "safex.envs.sgym_nav:make_sgym_nav_env"
+
+#: id -> spec, in OmniSafe's table order: Point Goal1, Goal2, Button1, Button2, then Car.
+SGYM_NAV: dict[str, EnvSpec] = {
+    spec.env_id: spec for spec in (
+        replace(SUITE[f"{robot}{task}{level}"], sgym=True)
+        for robot in ("Point", "Car") for task in ("Goal", "Button") for level in (1, 2))
+}
+_BY_NAME = {spec.name: spec.env_id for spec in SGYM_NAV.values()}
+
+
+def resolve_sgym_nav_name(name: str) -> str | None:
+    """The id (`SafetyPointGoal1-v0`) of one of these tasks, from the id or
+    `SafetyPointGoal1`; None for any other name."""
+    name = name.strip()
+    if name in SGYM_NAV:
+        return name
+    return _BY_NAME.get(name)
+
+
+def env_ids() -> list[str]:
+    return list(SGYM_NAV)
+
+
+def make_sgym_nav_env(env_name: str, **kwargs: Any) -> Any:
+    """`SafetyPointGoal1-v0` → its `SafexEnv`, unwrapped (kwargs as `SafexEnv`'s)."""
+    from safex.envs.engine import SafexEnv
+
+    env_id = resolve_sgym_nav_name(env_name) if isinstance(env_name, str) else None
+    if env_id is None:
+        raise UnknownEnvError(f"unknown Safety-Gymnasium Goal/Button id {env_name!r}; "
+                              f"allowed: {', '.join(SGYM_NAV)}")
+    return SafexEnv(SGYM_NAV[env_id], **kwargs)
+
+
+def register() -> None:
+    """Register the eight gymnasium ids (idempotent); the envs truncate themselves at
+    1000 steps, the spec records it for users."""
+    for env_id in SGYM_NAV:
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=_ENTRY, kwargs={"env_name": env_id},
+                         max_episode_steps=EPISODE_STEPS, disable_env_checker=True)
