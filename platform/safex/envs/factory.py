@@ -24,6 +24,7 @@ reads 0 where an env reports none.
 from __future__ import annotations
 
 import difflib
+import importlib
 from typing import Any
 
 import gymnasium as gym
@@ -106,32 +107,23 @@ def resolve_env_id(name: str) -> str:
     return name
 
 
+# family -> "module:function" building one env of it, imported on first use (an env family
+# pulls in its own engine only when asked for).
+_MAKERS = {
+    "safety-gym": "safex.envs.engine:SafexEnv",
+    "external": "safex.envs.external:make_external_env",
+    "cpo": "safex.envs.cpo.make:make_cpo_env",
+    "circle-run": "safex.envs.circle_run.env:make_circle_run_env",
+    "sgym-nav": "safex.envs.sgym_nav:make_sgym_nav_env",
+    "velocity": "safex.envs.velocity.env:make_velocity_env",
+}
+
+
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     """A fresh env of any family (unwrapped for our own envs, gymnasium's wrappers else)."""
     env_id = resolve_env_id(env_id)
-    family = env_family(env_id)
-    if family == "safety-gym":
-        from safex.envs.engine import SafexEnv
-
-        return SafexEnv(env_id, **kwargs)
-    if family == "external":
-        from safex.envs.external import make_external_env
-
-        return make_external_env(env_id, **kwargs)
-    if family == "cpo":
-        from safex.envs.cpo.make import make_cpo_env
-
-        return make_cpo_env(env_id, **kwargs)
-    if family == "circle-run":
-        from safex.envs.circle_run.env import make_circle_run_env
-
-        return make_circle_run_env(env_id, **kwargs)
-    if family == "sgym-nav":
-        from safex.envs.sgym_nav import make_sgym_nav_env
-
-        return make_sgym_nav_env(env_id, **kwargs)
-    if family == "velocity":
-        from safex.envs.velocity.env import make_velocity_env
-
-        return make_velocity_env(env_id, **kwargs)
-    return gym.make(env_id, **kwargs)
+    target = _MAKERS.get(env_family(env_id))
+    if target is None:
+        return gym.make(env_id, **kwargs)
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)(env_id, **kwargs)
