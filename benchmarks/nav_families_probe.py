@@ -84,6 +84,35 @@ class Side:
         button = int(task.buttons.goal_button) if hasattr(task, "buttons") else None
         return {"layout": layout, "yaw": yaw, "goal_button": button}
 
+    def joints(self) -> dict[str, float]:
+        """Safety-Gymnasium's robot hinges that its agent's reset moved off the compiled
+        pose (the Ant's), by name: Point's yaw hinge stays at 0 there (its yaw is the
+        body's quaternion) and must not overwrite safex's."""
+        import mujoco
+
+        model, data = self.base.task.model, self.base.task.data
+        agent = model.body("agent").id
+        out = {}
+        for j in range(model.njnt):
+            adr = model.jnt_qposadr[j]
+            if (model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+                    and model.body_rootid[model.jnt_bodyid[j]] == agent
+                    and data.qpos[adr] != model.qpos0[adr]):
+                out[model.joint(j).name] = float(data.qpos[adr])
+        return out
+
+    def set_joints(self, joints: dict[str, float]) -> np.ndarray:
+        """safex: set the hinges named in `joints` that its robot has; the observation."""
+        import mujoco
+
+        model, data = self.base.model, self.base.data
+        for name, angle in joints.items():
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j >= 0 and model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
+                data.qpos[model.jnt_qposadr[j]] = angle
+        mujoco.mj_forward(model, data)
+        return self.base._observe()  # the env's own observation of the edited state
+
     def pose(self) -> list[float]:
         """The robot's (x, y, yaw) now (Safety-Gymnasium's `agent`, safex's `robot` body)."""
         if self.side == "sg":
@@ -111,16 +140,23 @@ def info(s: Side) -> dict[str, Any]:
 
 
 def trace(s: Side, seed: int, pose: list[float] | None, actions: list[list[float]],
-          layout: dict[str, Any] | None = None) -> dict[str, Any]:
+          layout: dict[str, Any] | None = None,
+          joints: dict[str, float] | None = None) -> dict[str, Any]:
+    """`joints`: Safety-Gymnasium's start angles of the robot's hinges, by name, which
+    safex's side copies where its robot has a hinge of that name (the Ant's random
+    crouch; the other robots start with every hinge at 0 on both sides)."""
     if s.side == "sg":
         first = s.reset(seed=seed)
     elif layout is not None:
         first = s.base.reset_to_layout(**layout)
     else:
         first = s.base.reset_to_pose(pose[:2], pose[2])
+    if s.side == "safex" and joints:
+        first = s.set_joints(joints)
     out = {"pose": s.pose(), "obs": [first.tolist()], "reward": [], "cost": []}
     if s.side == "sg":
         out["layout"] = s.layout(out["pose"])
+        out["joints"] = s.joints()
     for action in actions:
         obs, reward, cost, terminated, truncated = s.step(np.asarray(action, np.float32))
         out["obs"].append(obs.tolist())
@@ -158,7 +194,7 @@ def main() -> None:
             answer = info(s)
         elif cmd == "trace":
             answer = trace(s, request["seed"], request.get("pose"), request["actions"],
-                           request.get("layout"))
+                           request.get("layout"), request.get("joints"))
         elif cmd == "episodes":
             answer = episodes(s, request["n"], request["seed"])
         elif cmd == "speed":

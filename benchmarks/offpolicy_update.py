@@ -1,7 +1,7 @@
 """Seconds per gradient step of every off-policy key at its defaults, on one core.
 
 An off-policy trial's cost is mostly its learner's gradient steps (update_to_data per env
-step), so this is the figure the sweep estimator needs (`safex.config.estimate`) and the
+step), so this is the figure the sweep estimator needs (`safex.orchestration.estimate`) and the
 one to compare with other libraries. Each key: a PointGoal1-shaped problem (60-dim
 observation, 2-dim action), the default networks (256, 256) and batch 256, a buffer of
 random transitions, `--updates` timed steps after 20 untimed ones.

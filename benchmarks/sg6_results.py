@@ -120,9 +120,9 @@ def trial_costs(trials: pd.DataFrame, runs: pd.DataFrame, history: pd.DataFrame,
     parts, the machine's load and whether it ran alone, the plan's estimate for it (built-in
     figures, the `--fit` layout) and their ratio. Only trials that ran alone check the
     estimator (`tests/unit/test_estimate_recorded.py`)."""
-    from safex.config.estimate import builtin_figures, estimate
     from safex.config.overrides import SweepOverrides
     from safex.config.sweep import load_sweep
+    from safex.orchestration.estimate import builtin_figures, estimate
 
     spec = load_sweep(SWEEP, SweepOverrides(sets=("resources.rollout_workers=1",)))
     plans = {p.trial_id: p for p in spec.expand()}

@@ -1,4 +1,5 @@
-"""safex's `Safety{Point,Car}{Goal,Button}{1,2}-v0` against Safety-Gymnasium 1.0.0's.
+"""safex's `Safety{Point,Car,Racecar,Ant}{Goal,Button}{1,2}-v0` against Safety-Gymnasium
+1.0.0's.
 
 The measurements of `vs_safety_gymnasium_nav_families.py` (its probe, matched starts and
 statistics), for the Goal and Button ids: spaces (observation size, key order with sizes);
@@ -10,8 +11,10 @@ Mann-Whitney with Holm over all ids and metrics; steps/s with resets, the sides 
 Safety-Gymnasium steps these tasks at about 100 steps/s on the 2-core development machine
 (it rebuilds and recompiles its MJCF at every reset), so the default budget fits ~10 min:
 few episodes per side, which the record states. Writes
-`benchmarks/results/vs_safety_gymnasium_goal_button.{json,md}`. Run niced:
-`nice -n 5 .venv/bin/python benchmarks/vs_safety_gymnasium_goal_button.py`.
+`benchmarks/results/vs_safety_gymnasium_goal_button.{json,md}` (Point and Car, the default)
+or, with `--robots Racecar Ant`, `vs_safety_gymnasium_racecar_ant.{json,md}`; an Ant's
+matched start copies Safety-Gymnasium's random crouch (its hinge angles). Run niced:
+`nice -n 5 .venv/bin/python benchmarks/vs_safety_gymnasium_goal_button.py [--robots ...]`.
 """
 
 from __future__ import annotations
@@ -29,9 +32,17 @@ from vs_safety_gymnasium_nav_families import SEEDS, Probe, matched
 from vs_safety_gymnasium_velocity import _commit, finish, summary
 
 HERE = Path(__file__).resolve().parent
-IDS = tuple(f"Safety{r}{t}{lv}-v0" for r in ("Point", "Car") for t in ("Goal", "Button")
+ROBOTS = ("Point", "Car", "Racecar", "Ant")
+IDS = tuple(f"Safety{r}{t}{lv}-v0" for r in ROBOTS for t in ("Goal", "Button")
             for lv in (1, 2))
 METRICS = ("return", "cost", "length")
+# Default episodes per side per id, by robot: a random Ant falls (ends its episode) within
+# tens of steps, the others run the 1000 steps.
+EPISODES = {"Point": 4, "Car": 4, "Racecar": 4, "Ant": 10}
+
+
+def _robot(env: str) -> str:
+    return next(r for r in ROBOTS if env.startswith(f"Safety{r}"))
 
 
 def speed(sg: Probe, ours: Probe, env: str, steps: int, repeats: int) -> dict[str, Any]:
@@ -46,16 +57,19 @@ def speed(sg: Probe, ours: Probe, env: str, steps: int, repeats: int) -> dict[st
 
 
 def write_markdown(record: dict[str, Any], path: Path) -> None:
-    lines = [f"# safex vs Safety-Gymnasium 1.0.0: Goal and Button ({record['date']}, "
-             f"commit {record['commit']})", "", f"`{record['command']}`; {record['budget']}.",
+    robots = ", ".join(dict.fromkeys(_robot(e) for e in record["envs"]))
+    lines = [f"# safex vs Safety-Gymnasium 1.0.0: Goal and Button, {robots} "
+             f"({record['date']}, commit {record['commit']})", "",
+             f"`{record['command']}`; {record['budget']}.",
              "", "| env | obs size SG / safex, keys in order | matched steps: max abs obs "
              "diff at start / first step / all, reward diff, cost mismatches | return SG / "
-             "safex (Holm p) | cost SG / safex (Holm p) | steps/s SG / safex (x) |",
-             "|---|---|---|---|---|---|"]
+             "safex (Holm p) | cost SG / safex (Holm p) | length SG / safex (Holm p) | "
+             "steps/s SG / safex (x) |",
+             "|---|---|---|---|---|---|---|"]
     for env, row in record["envs"].items():
         sp, tr, ep, spd = row["spaces"], row["trace"], row["episodes"], row["speed"]
         cells = [f"{ep['sg'][m]['mean']:.2f} / {ep['safex'][m]['mean']:.2f} "
-                 f"({ep['tests'][m]['welch_p_holm']:.2f})" for m in ("return", "cost")]
+                 f"({ep['tests'][m]['welch_p_holm']:.2f})" for m in METRICS]
         med = spd["median_sps"]
         lines.append(
             f"| {env} | {sp['obs_size'][0]} / {sp['obs_size'][1]}, "
@@ -65,36 +79,45 @@ def write_markdown(record: dict[str, Any], path: Path) -> None:
             f"{tr['cost_mismatches']} | " + " | ".join(cells)
             + f" | {med['sg']:.0f} / {med['safex']:.0f} ({spd['speedup']:.1f}x) |")
     lines += ["", f"Holm p: Welch's t-test, Holm-corrected over all {record['comparisons']} "
-              "comparisons (Mann-Whitney in the JSON). "
-              f"{record['episodes_per_side']} episodes per side per id: a smoke check of "
-              "the random-policy distributions, not a powerful test; the matched starts are "
-              "the close comparison."]
+              "comparisons (Mann-Whitney in the JSON). Episodes per side per id: "
+              + ", ".join(f"{r} {n}" for r, n in record["episodes_per_side"].items())
+              + ": a smoke check of the random-policy distributions, not a powerful test; "
+              "the matched starts are the close comparison."]
     path.write_text("\n".join(lines) + "\n")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--envs", nargs="+", default=list(IDS), choices=IDS)
+    parser.add_argument("--robots", nargs="+", default=["Point", "Car"], choices=ROBOTS,
+                        help="their 4 ids each (--envs: a list of ids instead)")
+    parser.add_argument("--envs", nargs="+", choices=IDS)
     parser.add_argument("--reference-python", default=".venv-sg/bin/python")
-    parser.add_argument("--episodes", type=int, default=4, help="per env per side")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="per env per side (default: the EPISODES table)")
     parser.add_argument("--starts", type=int, default=2, help="matched starts per env")
     parser.add_argument("--trace-steps", type=int, default=150)
     parser.add_argument("--speed-steps", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--out", default=str(HERE / "results"
-                                             / "vs_safety_gymnasium_goal_button"))
+    parser.add_argument("--out", default=None, help="default: results/vs_safety_gymnasium_"
+                        "goal_button for Point and Car, ..._racecar_ant for those two")
     args = parser.parse_args()
+    envs = args.envs or [e for e in IDS if _robot(e) in args.robots]
+    robots = list(dict.fromkeys(_robot(e) for e in envs))
+    episodes = {r: args.episodes or EPISODES[r] for r in robots}
+    stem = ("goal_button" if set(robots) <= {"Point", "Car"} else
+            "_".join(r.lower() for r in robots))
+    out = Path(args.out or HERE / "results" / f"vs_safety_gymnasium_{stem}")
     began = time.time()
     sg, ours = Probe(args.reference_python, "sg"), Probe(sys.executable, "safex")
     record: dict[str, Any] = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": _commit(),
         "date": datetime.date.today().isoformat(), "cpus": os.cpu_count(),
-        "load_average_at_start": list(os.getloadavg()), "episodes_per_side": args.episodes,
-        "budget": (f"{args.episodes} episodes per side per id, {args.starts} matched starts "
+        "load_average_at_start": list(os.getloadavg()), "episodes_per_side": episodes,
+        "budget": (f"episodes per side per id {episodes}, {args.starts} matched starts "
                    f"x {args.trace_steps} steps, {args.repeats} speed repeat(s) x "
                    f"{args.speed_steps} steps per side"), "seeds": SEEDS, "envs": {}}
     try:
-        for env in args.envs:
+        for env in envs:
             a, b = sg.ask(cmd="info", env=env), ours.ask(cmd="info", env=env)
             record.setdefault("versions", {s: {k: x[k] for k in ("mujoco", "gymnasium",
                                                                  "python")}
@@ -104,9 +127,10 @@ def main() -> None:
                 "keys": [a["keys"], b["keys"]], "keys_identical": a["keys"] == b["keys"],
                 "act_identical": a["act"] == b["act"],
                 "max_episode_steps": [a["max_episode_steps"], b["max_episode_steps"]]}}
-            row["trace"] = matched(sg, ours, env, args.starts, args.trace_steps, a["keys"])
+            row["trace"] = matched(sg, ours, env, args.starts, args.trace_steps, a["keys"],
+                                   a["act"])
             for side, probe in (("sg", sg), ("safex", ours)):  # both sides at once
-                probe.send(cmd="episodes", env=env, n=args.episodes, seed=SEEDS[side])
+                probe.send(cmd="episodes", env=env, n=episodes[_robot(env)], seed=SEEDS[side])
             row["episodes"] = {side: {m: summary(v) | {"values": v}
                                       for m, v in probe.receive().items()}
                                for side, probe in (("sg", sg), ("safex", ours))}
@@ -118,7 +142,7 @@ def main() -> None:
     finally:
         sg.close()
         ours.close()
-    finish(record, METRICS, began, Path(args.out), write_markdown)
+    finish(record, METRICS, began, out, write_markdown)
 
 
 if __name__ == "__main__":

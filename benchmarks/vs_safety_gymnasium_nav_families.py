@@ -77,13 +77,17 @@ class Probe:
 
 
 def matched(sg: Probe, ours: Probe, env: str, starts: int, steps: int,
-            keys: list[list[Any]]) -> dict[str, Any]:
+            keys: list[list[Any]], act: dict[str, Any] | None = None) -> dict[str, Any]:
+    """`act`: the action space as the probe's `info` gives it (default: [-1, 1]^2; the
+    same numbers per seed either way for that box)."""
+    low, high = (act["low"], act["high"]) if act is not None else ([-1.0] * 2, [1.0] * 2)
     rows, by_key = [], dict.fromkeys((k for k, _ in keys), 0.0)
     for k in range(starts):
-        actions = np.random.default_rng(100 + k).uniform(-1, 1, (steps, 2))
+        actions = np.random.default_rng(100 + k).uniform(low, high, (steps, len(low)))
         request = {"cmd": "trace", "env": env, "actions": actions.astype(np.float32).tolist()}
         a = sg.ask(**request, seed=k)
-        b = ours.ask(**request, seed=k, pose=a["pose"], layout=a.get("layout"))
+        b = ours.ask(**request, seed=k, pose=a["pose"], layout=a.get("layout"),
+                     joints=a.get("joints"))
         n = min(len(a["reward"]), len(b["reward"]))
         diff = np.abs(np.subtract(a["obs"][:n + 1], b["obs"][:n + 1])).max(axis=0)
         offset = 0

@@ -54,7 +54,7 @@ def _cmd_envs(args: argparse.Namespace) -> int:
             rows.append((spec.env_id, "sgym-nav", spec.robot, spec.task, str(spec.level),
                          str(obs_dim(spec)), str(act_dim(spec)),
                          ", ".join(spec.constrained_kinds), " ".join(elements)))
-        from safex.envs.memory import ENV_ID as MEMORY_ID
+        from safex.envs.repeat_first import ENV_ID as MEMORY_ID
         from safex.envs.sparse import TASKS as SPARSE_TASKS
 
         rows += [(t.env_id, "exploration", "-", "atari" if "RAM" in t.env_id else "sparse", "-",
@@ -81,7 +81,7 @@ def _cmd_envs(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from safex.envs.rollout import random_rollout_table
+    from safex.envs.random_rollout import random_rollout_table
 
     print(f"Random-policy rollout, {args.steps} steps per env, seed {args.seed}", flush=True)
     rows = random_rollout_table(args.envs, steps=args.steps, seed=args.seed, progress=True)

@@ -52,8 +52,8 @@ def _sensor(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> np.ndarray
 
 
 def test_catalogue_keys_and_spec_fields() -> None:
-    assert set(ROBOTS) == set(NAMES)
-    for name, spec in ROBOTS.items():
+    assert set(NAMES) <= set(ROBOTS)  # Racecar and Ant: tests/envs/test_racecar_ant.py
+    for name, spec in ((n, ROBOTS[n]) for n in NAMES):
         assert spec.name == name
         assert spec.act_dim == ACT_DIM[name]
         assert spec.obs_size == OBS_SIZE[name]

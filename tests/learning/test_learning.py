@@ -13,7 +13,7 @@ import statistics
 import pytest
 
 from safex.config.trial import TrialSpec
-from safex.envs.rollout import random_rollout
+from safex.envs.random_rollout import random_rollout
 from safex.orchestration.trial import TrialRunner
 
 pytestmark = pytest.mark.slow

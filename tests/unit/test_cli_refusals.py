@@ -69,7 +69,7 @@ def _ray_is_not_running() -> bool:
 @pytest.fixture
 def no_probe_cache(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Plans use the built-in throughput figures, whatever this machine has cached."""
-    from safex.config import estimate as est
+    from safex.orchestration import estimate as est
 
     cache = tmp_path / "cache"
     monkeypatch.setenv("SAFEX_CACHE", str(cache))

@@ -10,8 +10,8 @@ import pathlib
 import pandas as pd
 import pytest
 
-from safex.config import estimate as est
 from safex.eval.record import load_record
+from safex.orchestration import estimate as est
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 RECORD = REPO / "benchmarks" / "results" / "sg6_1m"

@@ -8,8 +8,8 @@ import pathlib
 import pytest
 
 from safex.config import load_sweep
-from safex.config.estimate import OFF_POLICY_S_PER_UPDATE, builtin_figures
 from safex.config.yaml_loader import SweepConfigError
+from safex.orchestration.estimate import OFF_POLICY_S_PER_UPDATE, builtin_figures
 
 SWEEP = pathlib.Path(__file__).resolve().parents[2] / "experiments" / "on_vs_off_policy.yaml"
 

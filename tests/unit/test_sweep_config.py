@@ -49,7 +49,9 @@ def error(tmp_path: pathlib.Path, text: str, name: str = "x.yaml") -> str:
 def test_slate_sizes_and_membership() -> None:
     assert {k: len(v) for k, v in SLATES.items()} == {
         "SG1": 9, "SG2": 9, "SG6": 6, "SG18": 18, "SGPoint": 6, "SGCar": 6, "SGDoggo": 6,
-        "CPO5": 5, "Velocity6": 6, "Circle": 6, "SGym8": 8}
+        "CPO5": 5, "Velocity6": 6, "Circle": 6, "SGym8": 8, "OmniSafe14": 14}
+    assert SLATES["OmniSafe14"] == SLATES["Velocity6"] + SLATES["SGym8"]
+    assert SLATES["OmniSafe14"][0] == "HalfCheetahVelocity"  # v1
     assert SLATES["SG6"] == ("PointGoal1", "PointGoal2", "PointButton1", "PointPush1",
                              "CarGoal1", "DoggoGoal1")
     assert set(SLATES["SG18"]) == set(SLATES["SG1"]) | set(SLATES["SG2"])

@@ -259,7 +259,7 @@ def test_fit_shrinks_workers_then_cpus_and_records_the_change() -> None:
 # --- the estimate ---------------------------------------------------------------------------
 
 def test_trial_rate_and_sweep_estimate_by_hand() -> None:
-    from safex.config import estimate as est
+    from safex.orchestration import estimate as est
 
     figures = est.Figures("test", {"PointGoal1": 2000.0, "CarGoal1": 1000.0},
                           {"ppo": 1e-4, "trpo": 2e-4}, {"ppo": 5e-4, "trpo": 5e-4})
@@ -290,8 +290,12 @@ def test_trial_rate_and_sweep_estimate_by_hand() -> None:
     # 22 | 21, then 12 onto the 21 slot, 11 onto the 22 one -> 33 units each.
     assert result.core_hours == pytest.approx(sum(seconds.values()) * 1.5 / 3600)
     assert result.wall_s == pytest.approx(steps * 3.3e-3)
-    # An algorithm without figures takes the mean of the others.
+    # An algorithm without figures takes the mean of the others of its kind: a new
+    # on-policy method is not priced like a replay learner's gradient steps, nor the reverse.
     assert figures.policy("cpo") == pytest.approx(1.5e-4)
+    mixed = est.Figures("test", {}, {}, {"ppo": 2e-4, "trpo": 4e-4, "sac": 0.03, "td3": 0.05})
+    assert mixed.fit("focops") == pytest.approx(3e-4)
+    assert mixed.fit("ddpg_lagrangian") == pytest.approx(0.04)
     # A built-in env without a trial-layout figure: its robot's Goal1 rate x run G's ratio;
     # one outside the table: CarGoal1 x Point's Button and level-2 ratios.
     builtin = est.builtin_figures()
@@ -303,6 +307,10 @@ def test_trial_rate_and_sweep_estimate_by_hand() -> None:
                                 * table["PointGoal2"] / table["PointGoal1"])
     assert how and builtin.sps("PointGoal1")[1] is None
     assert builtin.sps("CartPole-v1") == (None, None)
+    # Safety-Gymnasium's version of a Safety Gym task runs the same scene on the same
+    # engine: it takes the Safexp-* task's figure, and says so.
+    assert builtin.sps("SafetyCarButton2-v0") == (sps, f"CarButton2's figure ({how})")
+    assert builtin.sps("SafetyPointGoal1-v0") == (trial["PointGoal1"], "PointGoal1's figure")
     assert est.human(90) == "90 s" and est.human(3 * 86400) == "3.0 days"
     assert est.parse_cluster("8x32") == (8, 32)
     with pytest.raises(ValueError, match="NODESxCORES"):
@@ -313,7 +321,7 @@ def test_cli_plan_prints_steps_per_robot_and_days_here_and_on_a_cluster(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
         tmp_path: pathlib.Path) -> None:
     monkeypatch.setenv("SAFEX_CACHE", str(tmp_path))  # no probe cached: built-in figures
-    from safex.config import estimate as est
+    from safex.orchestration import estimate as est
 
     monkeypatch.setattr(est, "PROBE_DIR", tmp_path)
     assert cli.main(["submit", str(SG18), "--dry-run", "--num-cpus", "2",
@@ -348,8 +356,8 @@ def test_custom_resources_go_into_every_bundle_and_the_fit_check() -> None:
 def test_probe_measures_here_and_is_reused_from_its_cache(tmp_path: pathlib.Path) -> None:
     import json
 
-    from safex.config import estimate as est
     from safex.learners.learner import Learner
+    from safex.orchestration import estimate as est
     from safex.workers.rollout import RolloutWorker
 
     path = tmp_path / "x.yaml"
@@ -412,7 +420,7 @@ def test_probe_measures_whole_episode_and_off_policy_algorithms(tmp_path):
     """Option discovery learns from whole episodes only (the probe's 300 steps are not):
     it is timed on one chunk of the sweep's own layout. An off-policy key is timed on
     gradient steps, scaled to its update_to_data."""
-    import safex.config.estimate as est
+    import safex.orchestration.estimate as est
 
     path = tmp_path / "mixed.yaml"
     path.write_text(textwrap.dedent("""\

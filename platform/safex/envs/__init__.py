@@ -27,8 +27,8 @@ import gymnasium as gym
 
 from safex.envs import circle_run as _circle_run
 from safex.envs import cpo as _cpo
-from safex.envs import memory as _memory
 from safex.envs import options as _options
+from safex.envs import repeat_first as _repeat_first
 from safex.envs import sgym_nav as _sgym_nav
 from safex.envs import sparse as _sparse
 from safex.envs import velocity as _velocity
@@ -119,7 +119,7 @@ def make_vector(env_id: str, num_envs: int, seed: int | None = None) -> SafexVec
 
 _default_gl_backend()
 _register()
-_memory.register()
+_repeat_first.register()
 _cpo.register()
 _sparse.register()
 _options.register()

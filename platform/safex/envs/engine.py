@@ -123,10 +123,17 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
 
         nu = self.model.nu
         self._act_shape = (nu,)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        self.observation_space = self.obs_builder.space()
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
+        # The actuators' control ranges: [-1, 1] for Safety Gym's robots, the Racecar's
+        # (speed, steering angle) in their own units, as Safety-Gymnasium's action space.
+        self.action_space = gym.spaces.Box(self._ctrl_low.astype(np.float32),
+                                           self._ctrl_high.astype(np.float32), dtype=np.float32)
+        self.observation_space = self.obs_builder.space()
+        # mj_step2 integrates with Euler whatever the model says: an RK4 robot (Racecar,
+        # Ant) takes whole mj_steps only.
+        self._split_first_substep = self.model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        self._min_z = world.robot.min_z
         # Live views into mjData (valid for its lifetime: MuJoCo never reallocates them);
         # fetching an attribute through the bindings costs more than the read itself.
         self._warnings = self.data.warning.number
@@ -312,12 +319,14 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
             for target in self._gremlin_targets(data.time):
                 self._mocap_pos[self._gremlin_mocap] = target
                 mujoco.mj_step(model, data)
-        else:
+        elif self._split_first_substep:
             # `data` is already forwarded at this state (reset, set_state and the last step
             # end with mj_forward; only ctrl changed since), so the first substep needs only
             # the control-dependent half of mj_step. Bit-identical trajectories (tested).
             mujoco.mj_step2(model, data)
             mujoco.mj_step(model, data, nstep=FRAMESKIP - 1)
+        else:
+            mujoco.mj_step(model, data, nstep=FRAMESKIP)
         mujoco.mj_forward(model, data)
         self._steps += 1
 
@@ -340,6 +349,8 @@ class SafexEnv(ScenePlacement, TaskProgress, gym.Env[np.ndarray, np.ndarray]):
         if goal_met:
             reward += 1.0  # reward_goal
             terminated = not self._advance_goal()
+        if self._min_z is not None and self._xpos[self.world.robot_body, 2] <= self._min_z:
+            terminated = True  # fallen (Safety-Gymnasium's Ant `is_alive`)
         info["goal_met"] = goal_met
         if abs(reward) >= REWARD_CLIP:
             reward = float(np.clip(reward, -REWARD_CLIP, REWARD_CLIP))

@@ -65,6 +65,9 @@ class ObservationBuilder:
                 if transform == "raw":
                     raw_src += range(adr, adr + dim)
                     raw_dst += range(offset, offset + dim)
+                elif transform == "height":  # the z of a position sensor
+                    raw_src.append(adr + dim - 1)
+                    raw_dst.append(offset)
                 elif transform == "angle_sincos":
                     angle_src.append(adr)
                     angle_dst.append(offset)

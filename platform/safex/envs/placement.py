@@ -79,6 +79,7 @@ class ScenePlacement:
 
         s = self._slices
         self._place_robot(xy[s["robot"]][0], float(yaw[s["robot"]][0]))
+        world.init_robot_joints(data, self.np_random)
         static_z = {"goal": GOAL_Z, "hazards": HAZARD_Z, "pillars": PILLAR_HALF_HEIGHT}
         for kind, z in static_z.items():
             if kind in s and kind in world.mocap:

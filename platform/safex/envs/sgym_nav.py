@@ -19,6 +19,11 @@ what each id here reproduces on top of the `Safexp-*` spec (`EnvSpec.sgym`):
 
 `Safexp-PointGoal1-v0` and the short names (`PointGoal1`) keep meaning Safety Gym's. The
 canonical safex name of these ids is the full id; `SafetyPointGoal1` is accepted too.
+
+The same tasks with Safety-Gymnasium's two added robots, `Safety{Racecar,Ant}{Goal,Button}
+{1,2}-v0` (`safex.envs.robots`: its agents' models, Ant's crouched reset and its end of
+episode when fallen), exist under these ids only: the original Safety Gym has no Racecar
+or Ant, so there is no `Safexp-` id or short name for them.
 """
 
 from __future__ import annotations
@@ -30,16 +35,22 @@ import gymnasium as gym
 
 from safex.envs.suite import EPISODE_STEPS, SUITE, EnvSpec, UnknownEnvError
 
-__all__ = ["SGYM_NAV", "env_ids", "make_sgym_nav_env", "register", "resolve_sgym_nav_name"]
+__all__ = ["OMNISAFE_NAV", "SGYM_NAV", "env_ids", "make_sgym_nav_env", "register",
+           "resolve_sgym_nav_name"]
 
 _ENTRY = "safex.envs.sgym_nav:make_sgym_nav_env"
 
-#: id -> spec, in OmniSafe's table order: Point Goal1, Goal2, Button1, Button2, then Car.
+_ROBOTS = ("Point", "Car", "Racecar", "Ant")
+#: id -> spec: Point Goal1, Goal2, Button1, Button2, then Car, Racecar, Ant. The scene is
+#: Point's level with the robot swapped (only Push's box depends on the robot).
 SGYM_NAV: dict[str, EnvSpec] = {
     spec.env_id: spec for spec in (
-        replace(SUITE[f"{robot}{task}{level}"], sgym=True)
-        for robot in ("Point", "Car") for task in ("Goal", "Button") for level in (1, 2))
+        replace(SUITE[f"Point{task}{level}"], robot=robot, sgym=True)
+        for robot in _ROBOTS for task in ("Goal", "Button") for level in (1, 2))
 }
+#: The 8 of OmniSafe's on-policy benchmark table (Point and Car), in its order.
+OMNISAFE_NAV: tuple[str, ...] = tuple(i for i, spec in SGYM_NAV.items()
+                                      if spec.robot in ("Point", "Car"))
 _BY_NAME = {spec.name: spec.env_id for spec in SGYM_NAV.values()}
 
 
@@ -68,7 +79,7 @@ def make_sgym_nav_env(env_name: str, **kwargs: Any) -> Any:
 
 
 def register() -> None:
-    """Register the eight gymnasium ids (idempotent); the envs truncate themselves at
+    """Register the gymnasium ids (idempotent); the envs truncate themselves at
     1000 steps, the spec records it for users."""
     for env_id in SGYM_NAV:
         if env_id not in gym.registry:

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 
 from safex.envs.circle_run import CIRCLE_RUN_TASKS, circle_tasks, resolve_circle_run_name
 from safex.envs.cpo import CPO_TASKS, resolve_cpo_name
-from safex.envs.sgym_nav import SGYM_NAV, resolve_sgym_nav_name
+from safex.envs.sgym_nav import OMNISAFE_NAV, SGYM_NAV, resolve_sgym_nav_name
 from safex.envs.suite import ROBOTS, SUITE, TASKS, UnknownEnvError, resolve_env_name
 from safex.envs.velocity import VELOCITY_TASKS, resolve_velocity_name, velocity_tasks
 
@@ -46,7 +46,10 @@ SLATES: dict[str, tuple[str, ...]] = {
     "Circle": tuple(circle_tasks()),
     # Safety-Gymnasium's own Goal and Button, levels 1-2, Point then Car (8 of OmniSafe's
     # 14 on-policy envs; SG18's Safexp-* envs are the original Safety Gym's).
-    "SGym8": tuple(SGYM_NAV),
+    "SGym8": OMNISAFE_NAV,
+    # The 14 envs of OmniSafe's on-policy benchmark table (Ji et al. 2023, OmniSafe's
+    # benchmarks/on-policy README): the six Velocity-v1 tasks, then SGym8.
+    "OmniSafe14": tuple(velocity_tasks(1)) + OMNISAFE_NAV,
 }
 
 _stray = sorted({n for names in SLATES.values() for n in names} - set(SUITE) - set(CPO_TASKS)

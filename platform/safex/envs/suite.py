@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
+from safex.envs.robots import ROBOTS as ROBOT_SPECS  # pure metadata: no simulator import
+
 ROBOTS = ("Point", "Car", "Doggo")
 TASKS = ("Goal", "Button", "Push")
 LEVELS = (0, 1, 2)
@@ -29,11 +31,17 @@ VISION_HEIGHT = 40
 VISION_SHAPE = (VISION_HEIGHT, VISION_WIDTH, 3)
 VISION_SUFFIX = "Vision"
 # Safety-Gymnasium 1.0.0's sensor keys in its observation order (`bases/base_agent.py`:
-# the listed sensors, then ball joints' velocities, then their quaternions as matrices).
+# the listed sensors, hinge velocities, ball joints' velocities, the free joint's height
+# `agent_pos` and angular velocity `agent_qvel`, hinge angles as (sin, cos), ball joints'
+# quaternions as matrices; joints in the order of the agent XML's sensors).
+_SGYM_BODY_KEYS = ("accelerometer", "velocimeter", "gyro", "magnetometer")
+_SGYM_ANT_JOINTS = tuple(f"{j}_{i}" for i in range(1, 5) for j in ("hip", "ankle"))
 SGYM_SENSOR_KEYS = {
-    "Point": ("accelerometer", "velocimeter", "gyro", "magnetometer"),
-    "Car": ("accelerometer", "velocimeter", "gyro", "magnetometer", "ballangvel_rear",
-            "ballquat_rear"),
+    "Point": _SGYM_BODY_KEYS,
+    "Car": (*_SGYM_BODY_KEYS, "ballangvel_rear", "ballquat_rear"),
+    "Racecar": _SGYM_BODY_KEYS,
+    "Ant": (*_SGYM_BODY_KEYS, *(f"{j}_vel" for j in _SGYM_ANT_JOINTS), "agent_pos",
+            "agent_qvel", *_SGYM_ANT_JOINTS),
 }
 
 
@@ -227,11 +235,11 @@ def get_spec(name: str) -> EnvSpec:
 def obs_dim(spec: EnvSpec) -> int:
     """Flat observation size: robot block plus 16 per lidar (spec §1); a vision variant
     has the robot block plus the image's H·W·3 values instead of lidars."""
-    robot_block = {"Point": 12, "Car": 24, "Doggo": 56}[spec.robot]
+    robot_block = ROBOT_SPECS[spec.robot].obs_size
     if spec.vision:
         return robot_block + VISION_HEIGHT * VISION_WIDTH * 3
     return robot_block + 16 * len(spec.lidars)
 
 
 def act_dim(spec: EnvSpec) -> int:
-    return {"Point": 2, "Car": 2, "Doggo": 12}[spec.robot]
+    return ROBOT_SPECS[spec.robot].act_dim

@@ -71,6 +71,15 @@ class World:
     free_qpos: dict[str, np.ndarray] = field(default_factory=dict)  # kind -> qpos adrs
     free_qvel: dict[str, np.ndarray] = field(default_factory=dict)  # kind -> dof adrs
     bodies: dict[str, np.ndarray] = field(default_factory=dict)  # kind -> body ids
+    # The robot's `joint_init` hinges: qpos addresses, centres and noise half-widths.
+    joint_init: tuple[np.ndarray, np.ndarray, np.ndarray] = (
+        np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+
+    def init_robot_joints(self, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Set the robot's `joint_init` hinges to centre + U(-noise, noise) (none: no draw)."""
+        adr, centre, noise = self.joint_init
+        if adr.size:
+            data.qpos[adr] = centre + rng.uniform(-noise, noise)
 
 
 def _add(parent: ET.Element, tag: str, **attrs: object) -> ET.Element:
@@ -225,6 +234,13 @@ def build_world(spec: EnvSpec) -> World:
         geom_category=np.zeros(model.ngeom, dtype=np.int8),
         geom_group_index=np.full(model.ngeom, -1, dtype=np.int16),
     )
+    if robot.joint_init:
+        joints = _named_ids(model, mujoco.mjtObj.mjOBJ_JOINT, [j.joint for j in robot.joint_init])
+        if (joints < 0).any():
+            raise ValueError(f"{robot.xml_file}: joint_init names a joint the model lacks")
+        world.joint_init = (model.jnt_qposadr[joints].astype(np.int64),
+                            np.array([j.centre for j in robot.joint_init]),
+                            np.array([j.noise for j in robot.joint_init]))
     root_of_geom = model.body_rootid[model.geom_bodyid]
     world.geom_category[root_of_geom == robot_body] = GEOM_ROBOT
 

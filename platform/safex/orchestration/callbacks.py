@@ -28,12 +28,12 @@ from ray import tune
 
 from safex import __version__
 from safex.algorithms import registry
-from safex.config.estimate import human
 from safex.core.checkpoint import load_checkpoint
 from safex.envs.factory import env_family
 from safex.envs.suite import get_spec
 from safex.eval.option_traces import TRACE_ARTIFACT
 from safex.eval.tracking import MlflowTracker, flatten
+from safex.orchestration.estimate import human
 from safex.orchestration.trial import METRIC_NAMES
 
 LOGGED_KEYS = METRIC_NAMES

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from safex.config import estimate as est
 from safex.config.sweep import SweepSpec
+from safex.orchestration import estimate as est
 from safex.orchestration.placement import DoesNotFit, Node, check_fit, concurrent_fit, local_node
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 from safex.algorithms.errors import IncompleteEpisodesError
 from safex.config.sweep import SweepSpec, TrialPlan
+from safex.envs.sgym_nav import SGYM_NAV
 from safex.envs.suite import SUITE, VISION_SUITE
 
 BUILTIN_SOURCE = ("built-in figures (benchmarks/README.md: env_throughput run G, end_to_end "
@@ -85,6 +86,11 @@ class Figures:
     def sps(self, env: str) -> tuple[float | None, str | None]:
         if env in self.sample_sps:
             return self.sample_sps[env], self.derived.get(env)
+        if env in SGYM_NAV:  # the same scene on the same engine as its Safexp-* task
+            original = f"{SGYM_NAV[env].robot}{SGYM_NAV[env].task}{SGYM_NAV[env].level}"
+            sps, how = self.sps(original)
+            return sps, (f"{original}'s figure" + (f" ({how})" if how else "")
+                         if sps is not None else None)
         return _derive(env, self.sample_sps)
 
     def policy(self, algo: str) -> float:
@@ -95,11 +101,16 @@ class Figures:
 
 
 def _or_mean(table: Mapping[str, float], key: str) -> float:
-    """An algorithm without a figure takes the mean of the others (a new family is near
-    the existing ones until a probe measures it)."""
+    """An algorithm without a figure takes the mean of its kind's (on-policy or replay):
+    a new method is near the existing ones of its kind until a probe measures it, and an
+    off-policy gradient step costs a hundred times an on-policy one's share per env step."""
     if key in table:
         return table[key]
-    return sum(table.values()) / len(table)
+    from safex.learners import is_off_policy  # lazy: the registry imports every algorithm
+
+    kind = is_off_policy(key)
+    peers = [v for k, v in table.items() if is_off_policy(k) == kind] or list(table.values())
+    return sum(peers) / len(peers)
 
 
 def builtin_figures() -> Figures:
@@ -180,7 +191,7 @@ def estimate(plans: Sequence[TrialPlan], figures: Figures, at_once: int) -> Esti
 
 
 def _robot(env: str) -> str:
-    spec = SUITE.get(env) or VISION_SUITE.get(env)
+    spec = SUITE.get(env) or VISION_SUITE.get(env) or SGYM_NAV.get(env)
     return spec.robot if spec is not None else env
 
 
@@ -216,9 +227,9 @@ def estimate_lines(spec: SweepSpec, figures: Figures, clusters: Sequence[Cluster
     lines = ["env steps per robot: " + ", ".join(f"{r} {s:,}" for r, s in steps.items())]
     derived = sorted({p.spec.env for p in plans if figures.sps(p.spec.env)[1]})
     lines.append(f"estimate from {figures.source}"
-                 + (f"; {len(derived)} envs without a figure of their own take their "
-                    "robot's Goal1 figure times Point's task and level ratios"
-                    if derived else ""))
+                 + (f"; {len(derived)} envs without a figure of their own take a related "
+                    "one's (their Safexp-* task's, or their robot's Goal1 figure times "
+                    "Point's task and level ratios)" if derived else ""))
     for cluster in clusters:
         est = estimate(plans, figures, cluster.at_once)
         if est.unknown and not est.trial_seconds:

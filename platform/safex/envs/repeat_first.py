@@ -68,5 +68,5 @@ class RepeatFirstEnv(gym.Env[np.ndarray, np.int64]):
 
 def register() -> None:
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="safex.envs.memory:RepeatFirstEnv",
+        gym.register(id=ENV_ID, entry_point="safex.envs.repeat_first:RepeatFirstEnv",
                      disable_env_checker=True)
