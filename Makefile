@@ -69,6 +69,26 @@ $(SG_VENV)/.installed:
 bench-reference: $(STAMP) $(SG_VENV)/.installed
 	$(BIN)/python benchmarks/vs_safety_gymnasium.py --reference-python $(SG_VENV)/bin/python
 
+# OmniSafe 0.5.0 (PPOLag) timed beside safex's ppo_lagrangian. Its own Python 3.10 venv:
+# omnisafe resolves safety-gymnasium 0.4.1, which pins mujoco 2.3.0 and pygame 2.1.0, neither
+# with a Python 3.11 wheel (pygame's source build fails without SDL2). PyPI's only torch for
+# 3.10 is the CUDA build (with its nvidia-* wheels the venv is ~5.3 GB; it runs on the CPU):
+# torch==2.13.0 as safex's, numpy<2 for pandas 2.0.3 (omnisafe's pin). Every version is in
+# benchmarks/omnisafe-requirements.txt. ~13 min to build once; never built by `make test`.
+OS_VENV := .venv-omnisafe
+.PHONY: bench-omnisafe-venv bench-omnisafe
+$(OS_VENV)/.installed: benchmarks/omnisafe-requirements.txt
+	@test -x $(OS_VENV)/bin/python || $(SG_PYTHON) -m venv $(OS_VENV)
+	nice -n 10 $(OS_VENV)/bin/pip install --quiet -r benchmarks/omnisafe-requirements.txt
+	@touch $@
+
+bench-omnisafe-venv: $(OS_VENV)/.installed
+
+# ~9 min on 2 cores; writes benchmarks/results/vs_omnisafe_timing.{json,md}. QUICK=1: a
+# 2,048-step check that both sides run (results to a temp file).
+bench-omnisafe: $(STAMP) $(OS_VENV)/.installed
+	nice -n 5 $(BIN)/python benchmarks/vs_omnisafe.py --omnisafe-python $(OS_VENV)/bin/python $(if $(QUICK),--quick)
+
 # The ORIGINAL Safety Gym (Python 3.8, mujoco-py, gym 0.15, numpy 1.23) in its own venv, for
 # the original:ENV bridge (safex.envs.external), `make test-original` and `make bench-original`;
 # ~1.5 min once, then a stamp.

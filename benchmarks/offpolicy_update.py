@@ -1,8 +1,8 @@
 """Seconds per gradient step of every off-policy key at its defaults, on one core.
 
 An off-policy trial's cost is mostly its learner's gradient steps (update_to_data per env
-step), so this is the figure the sweep estimator needs (`safex.orchestration.estimate`) and the
-one to compare with other libraries. Each key: a PointGoal1-shaped problem (60-dim
+step), so this is the figure the sweep estimator needs (`safex.orchestration.estimate`) and
+the one to compare with other libraries. Each key: a PointGoal1-shaped problem (60-dim
 observation, 2-dim action), the default networks (256, 256) and batch 256, a buffer of
 random transitions, `--updates` timed steps after 20 untimed ones.
 
@@ -13,29 +13,20 @@ and writes JSON with the command, commit, date and the machine's load.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 import pathlib
-import subprocess
-import sys
 import time
 
 import numpy as np
 import torch
 
+import provenance
 from safex.algorithms import available, get_entry
 from safex.core.replay import ReplayBuffer
 from safex.core.types import EnvShape
 from safex.learners import make_learner
 
 OBS, ACT = 60, 2
-
-
-def _commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                         text=True, cwd=pathlib.Path(__file__).parent)
-    return out.stdout.strip() or "unknown"
 
 
 def time_key(key: str, updates: int) -> float:
@@ -66,20 +57,17 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     keys = [k for k in available() if get_entry(k).family.startswith("off-policy")]
-    load_before = os.getloadavg()[0]
+    record = provenance.header(argv)
     rows = {}
     for key in keys:
         rows[key] = time_key(key, args.updates)
         print(f"{key:18s} {1000 * rows[key]:7.2f} ms/step  "
               f"{rows[key] * 1e6 / 3600:6.2f} h per 1M steps at update_to_data 1", flush=True)
-    record = {
-        "command": "python " + " ".join(["benchmarks/offpolicy_update.py", *sys.argv[1:]]),
-        "commit": _commit(), "date": datetime.date.today().isoformat(),
-        "problem": {"obs_dim": OBS, "action_dim": ACT, "hidden_sizes": [256, 256],
-                    "batch_size": 256, "torch_threads": 1, "timed_updates": args.updates},
-        "load1_before": load_before, "load1_after": os.getloadavg()[0],
-        "seconds_per_update": rows,
-    }
+    record.update(problem={"obs_dim": OBS, "action_dim": ACT, "hidden_sizes": [256, 256],
+                           "batch_size": 256, "torch_threads": 1,
+                           "timed_updates": args.updates},
+                  seconds_per_update=rows)
+    provenance.finish(record)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1) + "\n")
     print(f"wrote {args.out}")

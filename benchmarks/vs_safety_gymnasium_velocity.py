@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+import provenance
+
 HERE = Path(__file__).resolve().parent
 PROBE = HERE / "velocity_probe.py"
 ROBOTS = ("HalfCheetah", "Hopper", "Swimmer", "Walker2d", "Ant", "Humanoid")
@@ -191,15 +193,6 @@ def measure_speed(sg: Probe, ours: Probe, env: str, steps: int, repeats: int
                                                          for r in runs)}
 
 
-def _commit() -> str:
-    """HEAD's short hash, with "+dirty" when the working tree has uncommitted changes."""
-    try:
-        head = subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=HERE,
-                                       text=True).strip()
-        dirty = subprocess.check_output(["git", "status", "--porcelain"], cwd=HERE, text=True)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+dirty" if dirty.strip() else "")
 
 
 def write_markdown(record: dict[str, Any], path: Path) -> None:
@@ -273,7 +266,8 @@ def main() -> None:
     began = time.time()
     sg, ours = Probe(args.reference_python, "sg"), Probe(sys.executable, "safex")
     record: dict[str, Any] = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": _commit(),
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "commit": provenance.commit(),
         "date": datetime.date.today().isoformat(), "cpus": os.cpu_count(),
         "load_average_at_start": list(os.getloadavg()), "episodes_per_side": episodes,
         "budget": (f"{args.starts} matched starts x {args.trace_steps} steps, "
