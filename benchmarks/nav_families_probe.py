@@ -66,9 +66,9 @@ class Side:
 
     def layout(self, pose: list[float]) -> dict[str, Any] | None:
         """Safety-Gymnasium's scene now, as safex's `reset_to_layout` takes it (Goal and
-        Button ids; None for the others)."""
+        Button ids, level 0 included; None for Circle and Run)."""
         task = self.base.task
-        if not hasattr(task, "hazards"):
+        if not (hasattr(task, "goal") or hasattr(task, "buttons")):  # Circle, Run
             return None
         kinds = {"agent": "robot", "goal": "goal", "button": "buttons", "hazard": "hazards",
                  "vase": "vases", "gremlin": "gremlins"}

@@ -1,5 +1,5 @@
-"""safex's `Safety{Point,Car,Racecar,Ant}{Goal,Button}{1,2}-v0` against Safety-Gymnasium
-1.0.0's.
+"""safex's `Safety{Point,Car,Racecar,Ant}{Goal,Button}{0,1,2}-v0` and
+`Safety{Racecar,Ant}Circle{0,1,2}-v0` against Safety-Gymnasium 1.0.0's.
 
 The measurements of `vs_safety_gymnasium_nav_families.py` (its probe, matched starts and
 statistics), for the Goal and Button ids: spaces (observation size, key order with sizes);
@@ -13,7 +13,9 @@ Safety-Gymnasium steps these tasks at about 100 steps/s on the 2-core developmen
 few episodes per side, which the record states. Writes
 `benchmarks/results/vs_safety_gymnasium_goal_button.{json,md}` (Point and Car, the default)
 or, with `--robots Racecar Ant`, `vs_safety_gymnasium_racecar_ant.{json,md}`; an Ant's
-matched start copies Safety-Gymnasium's random crouch (its hinge angles). Run niced:
+matched start copies Safety-Gymnasium's random crouch (its hinge angles). With `--more`: the
+level-0 Goal and Button ids of the four robots and the Racecar and Ant Circle ids
+(`MORE_IDS`), into `vs_safety_gymnasium_more_ids.{json,md}`. Run niced:
 `nice -n 5 .venv/bin/python benchmarks/vs_safety_gymnasium_goal_button.py [--robots ...]`.
 """
 
@@ -28,17 +30,23 @@ import time
 from pathlib import Path
 from typing import Any
 
+import provenance
 from vs_safety_gymnasium_nav_families import SEEDS, Probe, matched
-from vs_safety_gymnasium_velocity import _commit, finish, summary
+from vs_safety_gymnasium_velocity import finish, summary
 
 HERE = Path(__file__).resolve().parent
 ROBOTS = ("Point", "Car", "Racecar", "Ant")
 IDS = tuple(f"Safety{r}{t}{lv}-v0" for r in ROBOTS for t in ("Goal", "Button")
             for lv in (1, 2))
+# Level 0 of Goal and Button for the four robots, then Circle for Racecar and Ant.
+MORE_IDS = tuple([f"Safety{r}{t}0-v0" for r in ROBOTS for t in ("Goal", "Button")]
+                 + [f"Safety{r}Circle{lv}-v0" for r in ("Racecar", "Ant") for lv in (0, 1, 2)])
 METRICS = ("return", "cost", "length")
 # Default episodes per side per id, by robot: a random Ant falls (ends its episode) within
 # tens of steps, the others run the 1000 steps.
 EPISODES = {"Point": 4, "Car": 4, "Racecar": 4, "Ant": 10}
+# With --more (level 0 and Circle: emptier scenes, Safety-Gymnasium steps them faster).
+MORE_EPISODES = {"Point": 6, "Car": 6, "Racecar": 8, "Ant": 12}
 
 
 def _robot(env: str) -> str:
@@ -58,7 +66,9 @@ def speed(sg: Probe, ours: Probe, env: str, steps: int, repeats: int) -> dict[st
 
 def write_markdown(record: dict[str, Any], path: Path) -> None:
     robots = ", ".join(dict.fromkeys(_robot(e) for e in record["envs"]))
-    lines = [f"# safex vs Safety-Gymnasium 1.0.0: Goal and Button, {robots} "
+    tasks = " and ".join(t for t in ("Goal", "Button", "Circle")
+                         if any(t in e for e in record["envs"]))
+    lines = [f"# safex vs Safety-Gymnasium 1.0.0: {tasks}, {robots} "
              f"({record['date']}, commit {record['commit']})", "",
              f"`{record['command']}`; {record['budget']}.",
              "", "| env | obs size SG / safex, keys in order | matched steps: max abs obs "
@@ -90,7 +100,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--robots", nargs="+", default=["Point", "Car"], choices=ROBOTS,
                         help="their 4 ids each (--envs: a list of ids instead)")
-    parser.add_argument("--envs", nargs="+", choices=IDS)
+    parser.add_argument("--envs", nargs="+", choices=IDS + MORE_IDS)
+    parser.add_argument("--more", action="store_true", help="the ids of MORE_IDS")
     parser.add_argument("--reference-python", default=".venv-sg/bin/python")
     parser.add_argument("--episodes", type=int, default=None,
                         help="per env per side (default: the EPISODES table)")
@@ -101,16 +112,18 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="default: results/vs_safety_gymnasium_"
                         "goal_button for Point and Car, ..._racecar_ant for those two")
     args = parser.parse_args()
-    envs = args.envs or [e for e in IDS if _robot(e) in args.robots]
+    envs = args.envs or [e for e in (MORE_IDS if args.more else IDS)
+                         if args.more or _robot(e) in args.robots]
     robots = list(dict.fromkeys(_robot(e) for e in envs))
-    episodes = {r: args.episodes or EPISODES[r] for r in robots}
-    stem = ("goal_button" if set(robots) <= {"Point", "Car"} else
-            "_".join(r.lower() for r in robots))
+    episodes = {r: args.episodes or (MORE_EPISODES if args.more else EPISODES)[r]
+                for r in robots}
+    stem = ("more_ids" if args.more else "goal_button" if set(robots) <= {"Point", "Car"}
+            else "_".join(r.lower() for r in robots))
     out = Path(args.out or HERE / "results" / f"vs_safety_gymnasium_{stem}")
     began = time.time()
     sg, ours = Probe(args.reference_python, "sg"), Probe(sys.executable, "safex")
     record: dict[str, Any] = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": _commit(),
+        "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": provenance.commit(),
         "date": datetime.date.today().isoformat(), "cpus": os.cpu_count(),
         "load_average_at_start": list(os.getloadavg()), "episodes_per_side": episodes,
         "budget": (f"episodes per side per id {episodes}, {args.starts} matched starts "

@@ -35,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from vs_safety_gymnasium_velocity import _commit, finish, summary
+import provenance
+from vs_safety_gymnasium_velocity import finish, summary
 
 HERE = Path(__file__).resolve().parent
 PROBE = HERE / "nav_families_probe.py"
@@ -173,7 +174,7 @@ def main() -> None:
     began = time.time()
     sg, ours = Probe(args.reference_python, "sg"), Probe(sys.executable, "safex")
     record: dict[str, Any] = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": _commit(),
+        "command": " ".join([Path(sys.executable).name, *sys.argv]), "commit": provenance.commit(),
         "date": datetime.date.today().isoformat(), "cpus": os.cpu_count(),
         "load_average_at_start": list(os.getloadavg()), "episodes_per_side": args.episodes,
         "budget": (f"{args.episodes} episodes per side per id, {args.starts} matched starts "

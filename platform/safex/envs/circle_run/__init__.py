@@ -1,5 +1,5 @@
-"""Safety-Gymnasium's navigation Circle and Run tasks (`Safety{Point,Car}Circle{0,1,2}-v0`,
-`Safety{Point,Car}Run0-v0`), on safex's Point and Car robots.
+"""Safety-Gymnasium's navigation Circle and Run tasks (`Safety{Point,Car,Racecar,Ant}Circle
+{0,1,2}-v0`, `Safety{Point,Car}Run0-v0`), on safex's robots (`safex.envs.robots`).
 
 The numbers are those of Safety-Gymnasium 1.0.0 (`safety_gymnasium/tasks/safe_navigation/
 circle/circle_level{0,1,2}.py`, `run/run.py`, `assets/geoms/{circle,sigwalls}.py` and its
@@ -16,7 +16,12 @@ registry in `safety_gymnasium/__init__.py`):
   the cost is |x| > 0.5; no lidar (the observation is the robot's sensors alone).
 - Observations keep Safety-Gymnasium's key order, not Safety Gym's alphabetical one:
   accelerometer, velocimeter, gyro, magnetometer, then Car's ballangvel_rear and
-  ballquat_rear (3x3, row-major), then circle_lidar.
+  ballquat_rear (3x3, row-major), or the Ant's hinge velocities, height, angular velocity
+  and hinge angles (`suite.SGYM_SENSOR_KEYS`), then circle_lidar.
+- Racecar and Ant (Circle only here; Safety-Gymnasium also registers their Run0): the
+  Racecar acts in its actuators' units (speed, steering angle); the Ant starts crouched
+  (its `joint_init` draw) and its episode ends, `terminated`, once its torso is at or
+  below z = 0.08 (`agents/ant.py`, `is_alive`; `builder.py` checks it each step).
 
 Short names carry the level (`PointCircle1`, `CarRun0`): `PointCircle` without one is the
 CPO task of thesis ch. 6 (`safex.envs.cpo`). This module holds only data and names; the env
@@ -29,18 +34,14 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 
+from safex.envs.robots import ROBOTS
+from safex.envs.suite import SGYM_SENSOR_KEYS
+
 __all__ = ["CIRCLE_RUN_TASKS", "EPISODE_STEPS", "NavTask", "circle_tasks", "env_ids",
            "register", "resolve_circle_run_name"]
 
 EPISODE_STEPS = 500
 _ENTRY = "safex.envs.circle_run.env:CircleRunEnv"
-# Safety-Gymnasium's sensor keys of each robot, in the order its observation lays them out.
-_SENSOR_KEYS = {
-    "Point": ("accelerometer", "velocimeter", "gyro", "magnetometer"),
-    "Car": ("accelerometer", "velocimeter", "gyro", "magnetometer", "ballangvel_rear",
-            "ballquat_rear"),
-}
-_SENSOR_DIM = {"Point": 12, "Car": 24}
 
 
 @dataclass(frozen=True)
@@ -72,15 +73,15 @@ class NavTask:
 
     @property
     def obs_keys(self) -> tuple[str, ...]:
-        return _SENSOR_KEYS[self.robot] + tuple(f"{k}_lidar" for k in self.lidars)
+        return SGYM_SENSOR_KEYS[self.robot] + tuple(f"{k}_lidar" for k in self.lidars)
 
     @property
     def obs_dim(self) -> int:
-        return _SENSOR_DIM[self.robot] + 16 * len(self.lidars)
+        return ROBOTS[self.robot].obs_size + 16 * len(self.lidars)
 
     @property
     def act_dim(self) -> int:
-        return 2
+        return ROBOTS[self.robot].act_dim
 
     @property
     def constrained_kinds(self) -> tuple[str, ...]:
@@ -98,9 +99,14 @@ RUN_GOAL = (0.0, -1000.0)
 RUN_REWARD_FACTOR = 60.0
 
 
+#: Safety Gym's robots, the `Circle` slate's; Safety-Gymnasium's two added ones.
+SAFETY_GYM_ROBOTS = ("Point", "Car")
+SGYM_ROBOTS = ("Racecar", "Ant")
+
+
 def _tasks() -> dict[str, NavTask]:
     out: dict[str, NavTask] = {}
-    for robot in ("Point", "Car"):
+    for robot in SAFETY_GYM_ROBOTS:
         for level in (0, 1, 2):
             task = NavTask(robot, "Circle", level, (-0.8, -0.8, 0.8, 0.8),
                            None if level == 0 else 1.125, level == 2, 3.5)
@@ -108,10 +114,16 @@ def _tasks() -> dict[str, NavTask]:
     for robot in ("Point", "Car"):
         task = NavTask(robot, "Run", 0, (-0.2, 16.5, 0.2, 16.5), 0.5, False, 17.5)
         out[task.name] = task
+    for robot in SGYM_ROBOTS:
+        for level in (0, 1, 2):
+            task = NavTask(robot, "Circle", level, (-0.8, -0.8, 0.8, 0.8),
+                           None if level == 0 else 1.125, level == 2, 3.5)
+            out[task.name] = task
     return out
 
 
-#: short name -> task: Point Circle0-2, Car Circle0-2, then PointRun0, CarRun0.
+#: short name -> task: Point Circle0-2, Car Circle0-2, PointRun0, CarRun0, then Racecar and
+#: Ant Circle0-2 (after the first eight, whose order the `Circle` slate and listings keep).
 CIRCLE_RUN_TASKS: dict[str, NavTask] = _tasks()
 _BY_ID = {t.env_id: t.name for t in CIRCLE_RUN_TASKS.values()}
 
@@ -125,9 +137,11 @@ def resolve_circle_run_name(name: str) -> str | None:
     return _BY_ID.get(name)
 
 
-def circle_tasks() -> list[str]:
-    """The six Circle short names, Point then Car, levels 0-2."""
-    return [t.name for t in CIRCLE_RUN_TASKS.values() if t.task == "Circle"]
+def circle_tasks(robots: tuple[str, ...] = SAFETY_GYM_ROBOTS) -> list[str]:
+    """The Circle short names of `robots`, levels 0-2 (default: the `Circle` slate's six,
+    Point then Car)."""
+    return [t.name for t in CIRCLE_RUN_TASKS.values() if t.task == "Circle"
+            and t.robot in robots]
 
 
 def env_ids() -> list[str]:
@@ -135,7 +149,7 @@ def env_ids() -> list[str]:
 
 
 def register() -> None:
-    """Register the eight gymnasium ids (idempotent). The envs truncate themselves at 500
+    """Register the gymnasium ids (idempotent). The envs truncate themselves at 500
     steps; the spec records the limit for users."""
     for task in CIRCLE_RUN_TASKS.values():
         if task.env_id not in gym.registry:

@@ -1,4 +1,4 @@
-"""`CircleRunEnv`: Safety-Gymnasium's Circle and Run tasks on safex's Point and Car robots.
+"""`CircleRunEnv`: Safety-Gymnasium's Circle and Run tasks on safex's robots.
 
 The robot is the MJCF scene of the Safety Gym rebuild (`safex/envs/assets`, the model the
 27 `Safexp-*` envs step; its Point and Car are Safety-Gymnasium 1.0.0's own `point.xml` and
@@ -8,9 +8,10 @@ the robot's position, not a contact. What each id rewards and costs is in
 `safex.envs.circle_run`.
 
 A step is Safety-Gymnasium's: clip the action to the actuators' range, ten physics substeps,
-`mj_forward`, reward, cost, observation. The velocity in the Circle reward is that of the
-robot body's origin in the world frame (the translational degrees of freedom of its slide or
-free joints, which `mj_jacBody` of that body gives too).
+`mj_forward`, reward, cost, observation, then the Ant's fall test (`terminated`); an RK4
+robot (Racecar, Ant) takes ten whole RK4 steps, as `mj_step` does. The velocity in the Circle
+reward is that of the robot body's origin in the world frame (the translational degrees of
+freedom of its slide or free joints, which `mj_jacBody` of that body gives too).
 """
 
 from __future__ import annotations
@@ -90,11 +91,12 @@ def scene_xml(task: NavTask) -> str:
 
 
 class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
-    """`Safety{Point,Car}Circle{0,1,2}-v0`, `Safety{Point,Car}Run0-v0` (see the package doc).
+    """`Safety{Point,Car,Racecar,Ant}Circle{0,1,2}-v0`, `Safety{Point,Car}Run0-v0` (see the
+    package doc).
 
     `step` returns the Gymnasium 5-tuple; `info["cost"]` is 0/1, with
     `info["cost_out_of_boundary"]` on the constrained ids. Episodes end with
-    `truncated=True` after 500 steps, never with `terminated`.
+    `truncated=True` after 500 steps, or with `terminated` when the Ant falls.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "depth_array"]}  # noqa: RUF012
@@ -128,10 +130,18 @@ class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lidar = PseudoLidar((1,), max_dist=CIRCLE_LIDAR_RANGE) if self.task.lidars \
             else None
         self._circle = np.zeros((1, 3))  # the circle's centre, what its lidar sees
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
-        self.observation_space = self.obs_builder.space()
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
+        # The actuators' ranges: [-1, 1] but for the Racecar's (speed, steering angle).
+        self.action_space = gym.spaces.Box(self._ctrl_low.astype(np.float32),
+                                           self._ctrl_high.astype(np.float32), dtype=np.float32)
+        self.observation_space = self.obs_builder.space()
+        inits = self.robot_spec.joint_init
+        self._joint_adr = np.array([self.model.joint(j.joint).qposadr[0] for j in inits],
+                                   dtype=np.int64)
+        self._joint_centre = np.array([j.centre for j in inits])
+        self._joint_noise = np.array([j.noise for j in inits])
+        self._min_z = self.robot_spec.min_z
         self._steps = 0
         self._last_potential = 0.0
         self._warn_count = 0
@@ -151,12 +161,18 @@ class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
         """World-frame (x, y) velocity of the robot body's origin."""
         return self.data.qvel[self._qvel_adr:self._qvel_adr + 2].copy()
 
-    def reset_to_pose(self, xy: Any, yaw: float) -> np.ndarray:
+    def reset_to_pose(self, xy: Any, yaw: float, joints: Any = None) -> np.ndarray:
         """Start an episode with the robot at `xy`, heading `yaw`, at rest (a matched start
-        for a comparison, or a scripted scene); the RNG is not drawn."""
+        for a comparison, or a scripted scene); the RNG is not drawn. `joints`: the
+        `joint_init` hinges' angles (the Ant's; default their centres, the crouch)."""
         xy = np.asarray(xy, dtype=np.float64)
         if xy.shape != (2,) or not np.isfinite(xy).all() or not math.isfinite(yaw):
             raise ValueError(f"xy must be 2 finite numbers and yaw finite, got {xy}, {yaw}")
+        if joints is not None:
+            joints = np.asarray(joints, dtype=np.float64)
+            if joints.shape != self._joint_adr.shape or not np.isfinite(joints).all():
+                raise ValueError(f"joints must be {self._joint_adr.size} finite angles, "
+                                 f"got {joints!r}")
         mujoco.mj_resetData(self.model, self.data)
         qpos, adr = self.data.qpos, self._qpos_adr
         if self.robot_spec.free_joint:
@@ -164,6 +180,8 @@ class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
             qpos[adr + 3:adr + 7] = yaw_quat(np.array(yaw))
         else:  # Point: slide x, slide y, hinge z
             qpos[adr:adr + 3] = (xy[0], xy[1], yaw)
+        if self._joint_adr.size:
+            qpos[self._joint_adr] = self._joint_centre if joints is None else joints
         mujoco.mj_forward(self.model, self.data)
         self._steps = 0
         self._last_potential = self._run_potential() if self.task.task == "Run" else 0.0
@@ -178,7 +196,11 @@ class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
         x0, y0, x1, y1 = self.task.start
         xy = self.np_random.uniform((x0, y0), (x1, y1))
         yaw = float(self.np_random.uniform(0.0, 2 * np.pi))
-        return self.reset_to_pose(xy, yaw), {}
+        joints = None
+        if self._joint_adr.size:
+            joints = self._joint_centre + self.np_random.uniform(-self._joint_noise,
+                                                                  self._joint_noise)
+        return self.reset_to_pose(xy, yaw, joints), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
@@ -203,8 +225,11 @@ class CircleRunEnv(gym.Env[np.ndarray, np.ndarray]):
         info: dict[str, Any] = {"cost": cost}
         if self.task.limit is not None:
             info["cost_out_of_boundary"] = cost
-        self._needs_reset = truncated
-        return self._observe(), reward, False, truncated, info
+        # Safety-Gymnasium's Ant `is_alive`: fallen once the torso is at or below min_z.
+        terminated = self._min_z is not None and self.data.xpos[self._robot_body, 2] <= \
+            self._min_z
+        self._needs_reset = terminated or truncated
+        return self._observe(), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
