@@ -33,17 +33,23 @@ GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libgles2 libosmesa6
 gl:
 	dpkg -s $(GL_PACKAGES) >/dev/null 2>&1 || (apt-get update && apt-get install -y --no-install-recommends $(GL_PACKAGES)) || echo "the OpenGL libraries ($(GL_PACKAGES)) could not be installed: the render tests will fail"
 
+# Test processes (pytest-xdist): each takes whole files, fast tiers first, so a file's
+# module fixtures (a shared Ray, a shared cluster) stay in one process. TEST_WORKERS=0 runs
+# the suite serially in this process.
+TEST_WORKERS ?= 2
+XDIST := $(if $(filter 0,$(TEST_WORKERS)),-p no:xdist,-n $(TEST_WORKERS) --dist loadfile)
+
 # The whole suite, fast tiers first (tests/conftest.py): unit, envs, integration,
 # distributed, learning. CI runs this.
 test: $(STAMP) chromium gl
 	$(BIN)/ruff check platform tests benchmarks
-	$(BIN)/python -m pytest -q --durations=30
+	$(BIN)/python -m pytest -q $(XDIST) --durations=30
 
 # The edit-test loop: unit and envs (no Ray, no training) without their few `slow` tests
-# (statistics against the original suite, the browser render): about 2 minutes on 2 cores.
+# (statistics against the original suite, the browser render): about 1 minute on 2 cores.
 test-fast: $(STAMP) gl
 	$(BIN)/ruff check platform tests benchmarks
-	$(BIN)/python -m pytest -q -m "(unit or envs) and not slow" --durations=10
+	$(BIN)/python -m pytest -q $(XDIST) -m "(unit or envs) and not slow" --durations=10
 
 # The documentation site (mkdocs.yml, docs/) into site/; --strict fails on a broken link
 # between pages, a missing anchor or a page left out of the nav (tests/unit/test_docs.py too).

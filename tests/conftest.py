@@ -11,7 +11,9 @@ test file is tiered by where it lives, never by a marker someone has to remember
     learning     learning curves (CPU-bound for minutes)
 
 `make test-fast` runs `-m "unit or envs"`; `make test` runs everything, fast tiers first
-(a stable sort, so each file keeps its order and its module fixtures). Each tier has its
+(a stable sort, so each file keeps its order and its module fixtures), in two pytest-xdist
+processes that take whole files (`--dist loadfile`: a module fixture stays in one process;
+the checkout check below runs once, in the controller). Each tier has its
 own per-test timeout (pytest-timeout's signal method: a hang fails that one test with a
 traceback and the run goes on).
 """
