@@ -38,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -145,6 +146,17 @@ class Clock:
         return out
 
 
+def env_alone(env: Any, sample: Callable[[], Any], steps: int) -> tuple[float, float]:
+    """(wall, CPU) seconds of `steps` env steps with `sample`d actions, resets included."""
+    env.reset(seed=0)
+    lap = Clock()
+    for _ in range(steps):
+        *_, terminated, truncated, _ = env.step(sample())
+        if terminated or truncated:
+            env.reset()
+    return lap.lap()
+
+
 def run_omnisafe(mode: str, steps_per_epoch: int | None, epochs: int, log_dir: str,
                  env_steps: int) -> dict[str, Any]:
     """Child, in `.venv-omnisafe`: one PPOLag run, its rollout and update timed around
@@ -193,15 +205,8 @@ def run_omnisafe(mode: str, steps_per_epoch: int | None, epochs: int, log_dir: s
                   "logged_update_s": float(log["Time/Update"]), "passes": passes,
                   "actor_steps": passes * per_pass, "critic_steps": 2 * passes * per_pass})
     env = safety_gymnasium.make(ENV_ID)
-    space = env.action_space
-    space.seed(0)
-    env.reset(seed=0)
-    lap = Clock()
-    for _ in range(env_steps):
-        *_, terminated, truncated, _ = env.step(space.sample())
-        if terminated or truncated:
-            env.reset()
-    env_wall, env_cpu = lap.lap()
+    env.action_space.seed(0)
+    env_wall, env_cpu = env_alone(env, env.action_space.sample, env_steps)
     cfg = algo._cfgs
     return {"setup_wall_s": setup[0], "setup_cpu_s": setup[1], "epochs": rows,
             "env_only": {"steps": env_steps, "wall_s": env_wall, "cpu_s": env_cpu},
@@ -269,13 +274,7 @@ def run_safex(mode: str, steps_per_epoch: int | None, epochs: int, env_steps: in
     env = make_env(ENV_ID)
     rng = np.random.default_rng(0)
     low, high = env.action_space.low, env.action_space.high
-    env.reset(seed=0)
-    lap = Clock()
-    for _ in range(env_steps):
-        *_, terminated, truncated, _ = env.step(rng.uniform(low, high))
-        if terminated or truncated:
-            env.reset()
-    env_wall, env_cpu = lap.lap()
+    env_wall, env_cpu = env_alone(env, lambda: rng.uniform(low, high), env_steps)
     return {"setup_wall_s": setup[0], "setup_cpu_s": setup[1], "epochs": rows,
             "env_only": {"steps": env_steps, "wall_s": env_wall, "cpu_s": env_cpu},
             "threads": torch.get_num_threads(),
