@@ -205,7 +205,9 @@ def test_resume_id_as_a_ray_job_continues_that_submission_and_logs_follow_stream
         # Streamed: the first line arrives while the job still runs.
         assert first, err_lines.rest(30, "safex logs --follow (stderr)")[-2000:]
         assert str(jobs.get_job_info(job).status) in ("PENDING", "RUNNING")
-        rest = out_lines.rest(300, "safex logs --follow")
+        # The whole resumed job (84 s in an idle two-process run); 300 s ran out once on a
+        # machine with a load average of 6, where Ray's niced workers get little CPU.
+        rest = out_lines.rest(900, "safex logs --follow")
         err = err_lines.rest(30, "safex logs --follow (stderr)")
         follow.wait(timeout=30)
     finally:
