@@ -148,6 +148,17 @@ def run(job: tuple[str, str, int, int, int | None, int, float, dict[str, Any], s
             "wall_s": wall_s(), "cpu_s": cpu_s()}
 
 
+def with_rows(trial: dict[str, Any]) -> dict[str, Any]:
+    """A trial as `--out` writes it: a stored record may keep its rows as columns
+    (`{"columns": {"K": [...], ...}}`, a third of the size), which this turns back."""
+    if "columns" not in trial:
+        return trial
+    columns = trial.pop("columns")
+    trial["rows"] = [dict(zip(columns, values, strict=True))
+                     for values in zip(*columns.values(), strict=True)]
+    return trial
+
+
 def told_apart(rows: list[dict[str, float]]) -> float:
     """Mean K·exp(E[log P_D]) over the rows: the contexts the decoder tells apart."""
     return statistics.fmean(r["K"] * math.exp(r["log_p"]) for r in rows)
@@ -199,7 +210,7 @@ def main() -> None:
         parser.error(f"--window {args.window}: must be >= 1")
     if args.report is not None:
         try:
-            results = json.loads(args.report.read_text())["trials"]
+            results = [with_rows(t) for t in json.loads(args.report.read_text())["trials"]]
         except (OSError, ValueError, KeyError) as err:
             parser.error(f"--report {args.report}: not a results file of --out ({err})")
         print_report(results, args.window)
