@@ -23,6 +23,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from test_racecar_ant import ANT, ANT_JOINTS, BODY
+from test_safety_gymnasium_ids import CAR
 
 import safex.envs  # noqa: F401 - registers the ids
 from safex.envs.circle_run.env import CircleRunEnv
@@ -30,11 +32,6 @@ from safex.envs.engine import SafexEnv
 from safex.envs.factory import env_family, make_env, resolve_env_id
 from safex.envs.slates import SLATES
 
-BODY = [("accelerometer", 3), ("velocimeter", 3), ("gyro", 3), ("magnetometer", 3)]
-CAR = [*BODY, ("ballangvel_rear", 3), ("ballquat_rear", 9)]
-_ANT_JOINTS = [f"{j}_{i}" for i in range(1, 5) for j in ("hip", "ankle")]
-ANT = [*BODY, *((f"{j}_vel", 1) for j in _ANT_JOINTS), ("agent_pos", 1), ("agent_qvel", 3),
-       *((j, 2) for j in _ANT_JOINTS)]
 SENSORS = {"Point": BODY, "Car": CAR, "Racecar": BODY, "Ant": ANT}
 CIRCLE = {f"Safety{r}Circle{lv}-v0": SENSORS[r] + [("circle_lidar", 16)]
           for r in ("Racecar", "Ant") for lv in (0, 1, 2)}
@@ -171,9 +168,9 @@ def test_circle_ant_starts_crouched_and_ends_its_episode_when_fallen() -> None:
         obs, _ = env.reset(seed=seed)
         x, y, z = env.robot_pos
         assert -0.8 <= x <= 0.8 and -0.8 <= y <= 0.8 and z == pytest.approx(0.18)
-        angles = tuple(float(env.data.joint(j).qpos[0]) for j in _ANT_JOINTS)
+        angles = tuple(float(env.data.joint(j).qpos[0]) for j in ANT_JOINTS)
         starts.add(angles)
-        for joint, angle in zip(_ANT_JOINTS, angles, strict=True):
+        for joint, angle in zip(ANT_JOINTS, angles, strict=True):
             assert abs(angle - centre.get(joint, 0.0)) <= 0.1
             assert obs[env.obs_layout()[joint]] == pytest.approx([math.sin(angle),
                                                                   math.cos(angle)])

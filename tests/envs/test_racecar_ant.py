@@ -20,6 +20,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from test_safety_gymnasium_ids import BUTTON, GOAL
+from test_safety_gymnasium_ids import POINT as BODY
 
 import safex.envs  # noqa: F401 - registers the ids
 from safex.envs.engine import SafexEnv
@@ -28,13 +30,9 @@ from safex.envs.slates import SLATES
 from safex.envs.suite import UnknownEnvError
 from safex.envs.vector import SafexVectorEnv
 
-BODY = [("accelerometer", 3), ("velocimeter", 3), ("gyro", 3), ("magnetometer", 3)]
-_ANT_JOINTS = [f"{j}_{i}" for i in range(1, 5) for j in ("hip", "ankle")]
-ANT = [*BODY, *((f"{j}_vel", 1) for j in _ANT_JOINTS), ("agent_pos", 1), ("agent_qvel", 3),
-       *((j, 2) for j in _ANT_JOINTS)]
-GOAL = [("goal_lidar", 16), ("hazards_lidar", 16), ("vases_lidar", 16)]
-BUTTON = [("buttons_lidar", 16), ("goal_lidar", 16), ("hazards_lidar", 16),
-          ("gremlins_lidar", 16)]
+ANT_JOINTS = [f"{j}_{i}" for i in range(1, 5) for j in ("hip", "ankle")]
+ANT = [*BODY, *((f"{j}_vel", 1) for j in ANT_JOINTS), ("agent_pos", 1), ("agent_qvel", 3),
+       *((j, 2) for j in ANT_JOINTS)]
 EXPECTED = {f"Safety{r}{t}{lv}-v0": (ANT if r == "Ant" else BODY) + (GOAL if t == "Goal"
                                                                     else BUTTON)
             for r in ("Racecar", "Ant") for t in ("Goal", "Button") for lv in (1, 2)}
@@ -154,9 +152,9 @@ def test_the_ant_starts_crouched_and_observes_its_joints_and_height() -> None:
     for seed in range(5):
         obs, _ = env.reset(seed=seed)
         layout = env.obs_layout()
-        angles = [float(env.data.joint(j).qpos[0]) for j in _ANT_JOINTS]
+        angles = [float(env.data.joint(j).qpos[0]) for j in ANT_JOINTS]
         starts.append(angles)
-        for joint, angle in zip(_ANT_JOINTS, angles, strict=True):
+        for joint, angle in zip(ANT_JOINTS, angles, strict=True):
             c = centre["hip"] if joint.startswith("hip") else centre[joint]
             assert abs(angle - c) <= 0.1
             lo, hi = env.model.joint(joint).range
